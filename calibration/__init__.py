@@ -1,0 +1,1 @@
+"""Hand range, twin identification, table and object registration, sim-versus-real comparison."""

@@ -1,0 +1,1 @@
+"""PyBullet digital twin: the SoftHand with its adaptive synergy, the arm, scenes, grasp trials."""

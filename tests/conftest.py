@@ -1,0 +1,5 @@
+"""Shared test settings: nothing leaves the machine, nothing waits forever."""
+
+import os
+
+os.environ.setdefault("RERUN_ANALYTICS", "false")
