@@ -1,7 +1,7 @@
 """The error root shared by every package of the stack.
 
 Bad input (a config, a mesh, a command-line value) derives from ``InputError`` and makes the
-command line exit with code 2; failures at run time derive from ``RuntimeFailure`` and exit 1.
+command line exit with code 2; failures at run time derive from ``RuntimeFailureError`` and exit 1.
 Each package keeps its own root beneath these two, with subclasses that carry diagnostics.
 """
 
@@ -16,5 +16,5 @@ class InputError(SoftHandStackError, ValueError):
     """Bad input: the message names the culprit (file, field) and the reason, on one line."""
 
 
-class RuntimeFailure(SoftHandStackError, RuntimeError):
+class RuntimeFailureError(SoftHandStackError, RuntimeError):
     """Something failed while running: a device, a link, a simulation."""

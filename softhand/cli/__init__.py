@@ -9,10 +9,9 @@ import os
 import sys
 from collections.abc import Sequence
 
-import click
 import typer
 
-from softhand.errors import InputError, RuntimeFailure
+from softhand.errors import InputError, RuntimeFailureError
 
 # Rerun's usage analytics stay off: nothing leaves the machine at run time.
 os.environ.setdefault("RERUN_ANALYTICS", "false")
@@ -24,6 +23,27 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+
+@app.callback()
+def _root() -> None:
+    """Plan and execute grasps with the Pisa/IIT SoftHand."""
+
+
+@app.command("version")
+def version() -> None:
+    """Print the stack's version and the versions of the engines it runs on."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
+    from softhand import __version__
+
+    typer.echo(f"softhand {__version__}")
+    for dist in ("pybullet", "pin", "ruckig", "python-can", "pyserial", "trimesh", "numpy"):
+        try:
+            typer.echo(f"{dist} {dist_version(dist)}")
+        except PackageNotFoundError:
+            typer.echo(f"{dist} (not installed)")
 
 
 def _register_commands() -> None:
@@ -52,22 +72,17 @@ def fail(message: str, code: int = 2) -> typer.Exit:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
-    command = typer.main.get_command(app)
     try:
-        command.main(args=list(argv) if argv is not None else None, prog_name="softhand",
-                     standalone_mode=False)
-    except click.exceptions.Exit as exc:
-        return exc.exit_code
-    except click.ClickException as exc:
-        exc.show()
-        return exc.exit_code
-    except (click.exceptions.Abort, KeyboardInterrupt):
+        app(args=list(argv) if argv is not None else None, prog_name="softhand")
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    except KeyboardInterrupt:
         typer.echo("softhand: interrupted", err=True)
         return 130
     except InputError as exc:
         typer.echo(f"softhand: error: {exc}", err=True)
         return 2
-    except RuntimeFailure as exc:
+    except RuntimeFailureError as exc:
         typer.echo(f"softhand: failed: {exc}", err=True)
         return 1
     return 0

@@ -6,14 +6,14 @@ that hardware packages can share typed configs without depending on the rest of 
 """
 
 from softhand.config.loading import (
-    read_yaml,
-    validate,
     CONFIG_ROOT,
     ConfigError,
     StrictModel,
     config_path,
     file_sha256,
     load_model,
+    read_yaml,
+    validate,
 )
 
 __all__ = [
