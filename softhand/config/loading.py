@@ -37,7 +37,7 @@ class StrictModel(BaseModel):
 def config_path(kind: str, name_or_path: str | Path) -> Path:
     """Resolve a config by preset name (``configs/<kind>/<name>.yaml``) or by file path."""
     candidate = Path(name_or_path)
-    if candidate.suffix in (".yaml", ".yml") or candidate.exists():
+    if candidate.suffix in (".yaml", ".yml") or len(candidate.parts) > 1:
         return candidate
     return CONFIG_ROOT / kind / f"{name_or_path}.yaml"
 

@@ -1,0 +1,191 @@
+"""Typed description of the SoftHand: every number of the twin comes from ``configs/hand/``.
+
+The 19 joints are ordered finger by finger as the fingers are listed: the finger's abduction,
+then its rolling (flexion) joints from knuckle to tip. ``synergy.R`` and ``stiffness_Nm_per_rad``
+follow that order; ``joint_names`` spells it out.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from softhand.config.loading import StrictModel, config_path, load_model
+
+Real = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Vec3 = Annotated[list[Real], Field(min_length=3, max_length=3)]
+
+
+class Limits(StrictModel):
+    lower_rad: Real
+    upper_rad: Real
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Limits:
+        if self.lower_rad > self.upper_rad:
+            raise ValueError(f"lower_rad {self.lower_rad} is above upper_rad {self.upper_rad}")
+        return self
+
+
+class Segment(StrictModel):
+    """A rigid link of a finger, a capsule along the finger's +y axis."""
+
+    length_m: Positive  # from the joint that moves it to the next joint (or the tip)
+    radius_m: Positive  # capsule radius: the finger's half-width
+    mass_kg: Positive
+
+
+class Finger(StrictModel):
+    """One finger: base pose on the palm, abduction joint, knuckle, phalanges."""
+
+    name: str
+    base_xyz_m: Vec3  # abduction joint position in the palm frame
+    base_rpy_rad: Vec3  # finger frame orientation: finger along +y, flexing towards +z
+    abduction_axis: Vec3  # in the finger frame
+    abduction_limits: Limits
+    knuckle: Segment
+    # one per rolling joint, proximal first
+    phalanges: Annotated[list[Segment], Field(min_length=1)]
+
+    @property
+    def joint_names(self) -> list[str]:
+        return [f"{self.name}_abd"] + [f"{self.name}_j{i + 1}" for i in range(len(self.phalanges))]
+
+
+class Palm(StrictModel):
+    box_size_m: Vec3  # collision box: lateral (x), wrist-to-knuckles (y), thickness (z)
+    box_center_m: Vec3  # in the palm frame (the inner surface is at z = 0)
+    mass_kg: Positive
+
+
+class RollingJoint(StrictModel):
+    """The soft roll-articular joint as two revolute halves and a virtual link between them."""
+
+    virtual_link_m: Positive
+    virtual_mass_kg: Positive
+    half_limits: Limits  # each half; the whole joint spans twice this
+    gear_max_force_Nm: Positive  # strength of the constraint that keeps the halves equal
+
+
+class Synergy(StrictModel):
+    R: list[Real]  # adaptive synergy ratios, one per joint (the 19 of joint_names)
+
+
+class Dissipation(StrictModel):
+    viscous_Nms_per_rad: NonNegative  # joint damping
+    coulomb_Nm: NonNegative  # joint dry friction (an implicit velocity motor)
+
+
+class Motor(StrictModel):
+    max_torque_Nm: Positive
+    pulley_radius_m: Positive
+    joint_pulley_radius_m: Positive  # tendon radius at the finger joints
+    closed_position_ticks: Annotated[int, Field(gt=0)]  # encoder value at full closure
+
+
+class TorqueProfile(StrictModel):
+    """Synergy torque eta (N m) versus time, linear between points, held after the last."""
+
+    time_s: Annotated[list[NonNegative], Field(min_length=1)]
+    eta_Nm: Annotated[list[NonNegative], Field(min_length=1)]
+
+    @model_validator(mode="after")
+    def _consistent(self) -> TorqueProfile:
+        if len(self.time_s) != len(self.eta_Nm):
+            raise ValueError(
+                f"time_s has {len(self.time_s)} points but eta_Nm has {len(self.eta_Nm)}"
+            )
+        if any(b <= a for a, b in zip(self.time_s, self.time_s[1:], strict=False)):
+            raise ValueError("time_s must increase strictly")
+        return self
+
+    def eta_at(self, t_s: float) -> float:
+        return float(np.interp(t_s, self.time_s, self.eta_Nm))
+
+
+class Contact(StrictModel):
+    lateral_friction: Positive
+    spinning_friction: NonNegative
+    rolling_friction: NonNegative
+    restitution: NonNegative
+
+
+class HandConfig(StrictModel):
+    name: str
+    palm: Palm
+    fingers: Annotated[list[Finger], Field(min_length=1)]
+    rolling_joint: RollingJoint
+    synergy: Synergy
+    stiffness_Nm_per_rad: list[NonNegative]  # K, one per joint
+    dissipation: Dissipation
+    motor: Motor
+    closing_profile: TorqueProfile
+    contact: Contact
+
+    @model_validator(mode="after")
+    def _counts(self) -> HandConfig:
+        n = len(self.joint_names)
+        if len(self.synergy.R) != n:
+            raise ValueError(f"synergy.R has {len(self.synergy.R)} ratios, the hand has {n} joints")
+        if len(self.stiffness_Nm_per_rad) != n:
+            raise ValueError(
+                f"stiffness_Nm_per_rad has {len(self.stiffness_Nm_per_rad)} values, "
+                f"the hand has {n} joints"
+            )
+        names = [f.name for f in self.fingers]
+        if len(set(names)) != len(names):
+            raise ValueError(f"finger names are not unique: {names}")
+        if self.closing_profile.eta_Nm and max(self.closing_profile.eta_Nm) > self.max_eta_Nm:
+            raise ValueError(
+                f"closing_profile.eta_Nm peaks at {max(self.closing_profile.eta_Nm)} N m, above "
+                f"the {self.max_eta_Nm:.3f} N m the motor can give through the tendon"
+            )
+        return self
+
+    @property
+    def joint_names(self) -> list[str]:
+        return [name for f in self.fingers for name in f.joint_names]
+
+    @property
+    def max_eta_Nm(self) -> float:
+        """The largest synergy torque: the motor's peak through the pulley/joint radii."""
+        m = self.motor
+        return m.max_torque_Nm * m.joint_pulley_radius_m / m.pulley_radius_m
+
+    @cached_property
+    def is_flexion(self) -> np.ndarray:
+        """Boolean mask over joint_names: True for rolling (flexion) joints."""
+        return np.array([not n.endswith("_abd") for n in self.joint_names])
+
+    @cached_property
+    def joint_limits_rad(self) -> np.ndarray:
+        """(19, 2) lower/upper of each whole joint (rolling joints: twice the half limits)."""
+        rows = []
+        half = self.rolling_joint.half_limits
+        for f in self.fingers:
+            rows.append((f.abduction_limits.lower_rad, f.abduction_limits.upper_rad))
+            rows += [(2 * half.lower_rad, 2 * half.upper_rad)] * len(f.phalanges)
+        return np.array(rows, dtype=float)
+
+    @property
+    def total_mass_kg(self) -> float:
+        fingers = sum(
+            f.knuckle.mass_kg + sum(p.mass_kg for p in f.phalanges) for f in self.fingers
+        )
+        n_rolling = sum(len(f.phalanges) for f in self.fingers)
+        return self.palm.mass_kg + fingers + n_rolling * self.rolling_joint.virtual_mass_kg
+
+
+def hand_config_path(name_or_path: str | Path = "softhand") -> Path:
+    return config_path("hand", name_or_path)
+
+
+def load_hand(name_or_path: str | Path = "softhand") -> HandConfig:
+    """Load ``configs/hand/<name>.yaml`` (or a file path) into a validated ``HandConfig``."""
+    return load_model(HandConfig, hand_config_path(name_or_path))
