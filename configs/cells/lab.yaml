@@ -1,0 +1,52 @@
+# A work cell: KUKA LWR4+ on a table, SoftHand on the flange.
+# Frames (see docs/motion.md): cell frame W (z up), robot base B in W, table top frame at the
+# centre of the top surface, objects placed in the table top frame, palm frame P of the hand.
+name: lab
+arm: lwr4
+robot_base:            # the base sits on the table top, at the cell origin
+  xyz_m: [0.0, 0.0, 0.0]
+  rpy_rad: [0.0, 0.0, 0.0]
+# Start configuration when no measured one is given: elbow up, palm facing down over the table.
+home_q_rad: [0.0, 0.5, 0.0, -1.6, 0.0, 1.0, 0.0]
+table:
+  top:
+    xyz_m: [0.45, 0.0, 0.0]
+    rpy_rad: [0.0, 0.0, 0.0]
+  size_m: [1.4, 1.2, 0.05]
+objects:
+  cup:
+    pose: {xyz_m: [0.15, 0.0, 0.0], rpy_rad: [0.0, 0.0, 0.0]}
+    envelope: {shape: cylinder, size_m: [0.09, 0.09, 0.10], center_xyz_m: [0.0, 0.0, 0.05]}
+  pot:
+    pose: {xyz_m: [0.15, 0.0, 0.0], rpy_rad: [0.0, 0.0, 0.0]}
+    envelope: {shape: cylinder, size_m: [0.20, 0.20, 0.12], center_xyz_m: [0.0, 0.0, 0.06]}
+  colander:
+    pose: {xyz_m: [0.15, 0.0, 0.0], rpy_rad: [0.0, 0.0, 0.0]}
+    envelope: {shape: cylinder, size_m: [0.24, 0.24, 0.10], center_xyz_m: [0.0, 0.0, 0.05]}
+  plate:
+    pose: {xyz_m: [0.15, 0.0, 0.0], rpy_rad: [0.0, 0.0, 0.0]}
+    envelope: {shape: cylinder, size_m: [0.26, 0.26, 0.02], center_xyz_m: [0.0, 0.0, 0.01]}
+# Hand mount of the Pisa/IIT SoftHand description: KUKA coupler cylinder (r 33 mm, 23 mm long),
+# clamp box 66 x 72.5 x 25.6 mm 10 mm above the coupler top, hand base box 66 x 66 x 62 mm 4 mm
+# above the clamp, palm 53.5 mm above the hand base (2 mm, 6.95 mm off-centre for a right hand).
+# The palm frame P turns so that +y (towards the middle finger) runs along the flange z axis and
+# +z (the palm normal) along the flange x axis.
+hand_mount:
+  coupler: {radius_m: 0.033, length_m: 0.023}
+  clamp: {size_m: [0.066, 0.0725, 0.0256], offset_z_m: 0.010, center_z_m: 0.0}
+  hand_base: {size_m: [0.066, 0.066, 0.062], offset_z_m: 0.004, center_z_m: 0.031}
+  palm:
+    xyz_m: [0.002, 0.00695, 0.0535]
+    rpy_rad: [1.5707963267948966, 0.0, 1.5707963267948966]
+  hand_envelope:       # box around the open hand, in P: palm 92 mm wide, fingers open
+    size_m: [0.092, 0.20, 0.040]
+    center_xyz_m: [0.0, 0.045, -0.018]
+motion:
+  cycle_s: 0.001
+  joint_limit_scale: 0.95
+  approach_distance_m: 0.10
+  lift_height_m: 0.10
+  cartesian_speed_m_s: 0.10
+  cartesian_acceleration_m_s2: 0.5
+  cartesian_jerk_m_s3: 5.0
+  clearance_m: 0.005

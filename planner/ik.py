@@ -1,0 +1,342 @@
+"""Inverse kinematics of the arm for the palm (or flange) pose in the robot base frame.
+
+Damped least squares on Pinocchio's frame Jacobian (Newton steps on the SE(3) log error, with
+joint-limit clamping), started from the current configuration, then from seeds near it, then
+from random seeds. The first solution from the start or a nearby seed stays close to the start;
+a pose that cannot be reached raises ``IKError`` with the reason and the error left, never a
+bad answer.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from planner.arm_model import FLANGE_LINK, PALM_LINK, arm_urdf
+from planner.motion_errors import MotionError
+from softhand.config.arm import ArmConfig
+
+POSITION_TOLERANCE_M = 1e-6
+ORIENTATION_TOLERANCE_RAD = 1e-6
+
+
+class IKError(MotionError):
+    """No configuration within limits reaches the pose.
+
+    ``reason`` is ``"out_of_reach"`` (the wrist centre is farther from the shoulder than the arm
+    reaches, or nearer than the elbow limit allows), ``"joint_limits"`` (the best attempt ended
+    against joint limits) or ``"not_converged"``; the residual errors are those of the best
+    attempt.
+    """
+
+    def __init__(
+        self,
+        reason: str,
+        detail: str,
+        position_error_m: float,
+        orientation_error_rad: float,
+        seeds_tried: int,
+        best_q: np.ndarray | None,
+        joints_at_limit: tuple[str, ...] = (),
+    ) -> None:
+        self.reason = reason
+        self.detail = detail
+        self.position_error_m = position_error_m
+        self.orientation_error_rad = orientation_error_rad
+        self.seeds_tried = seeds_tried
+        self.best_q = best_q
+        self.joints_at_limit = joints_at_limit
+        super().__init__(
+            f"IK failed ({reason}): {detail}; position error {position_error_m * 1e3:.3f} mm, "
+            f"orientation error {math.degrees(orientation_error_rad):.3f} deg "
+            f"after {seeds_tried} seed(s)"
+        )
+
+    def diagnostics(self) -> dict:
+        """The failure as plain data (for ``--json``)."""
+        return {
+            "reason": self.reason,
+            "detail": self.detail,
+            "position_error_m": self.position_error_m,
+            "orientation_error_rad": self.orientation_error_rad,
+            "seeds_tried": self.seeds_tried,
+            "joints_at_limit": list(self.joints_at_limit),
+            "best_q_rad": None if self.best_q is None else self.best_q.tolist(),
+        }
+
+
+@dataclass(frozen=True)
+class IKSolution:
+    """A configuration that reaches the target, with the pose it reaches and its errors."""
+
+    q: np.ndarray  # rad, within limits
+    pose: np.ndarray  # 4x4 reached frame in the base frame
+    position_error_m: float
+    orientation_error_rad: float
+    iterations: int
+    seeds_tried: int
+    solve_time_s: float = field(default=0.0)
+
+
+def _se3(T: np.ndarray) -> pin.SE3:
+    return pin.SE3(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
+
+
+class ArmKinematics:
+    """Pinocchio model of the arm with a tool frame (the palm) fixed to the flange."""
+
+    def __init__(self, arm: ArmConfig, T_flange_palm: np.ndarray | None = None) -> None:
+        self.arm = arm
+        self.model = pin.buildModelFromXML(arm_urdf(arm))
+        if self.model.nq != len(arm.joints):
+            raise MotionError(f"arm model has {self.model.nq} joints, config has {len(arm.joints)}")
+        self.data = self.model.createData()
+        self.joint_names = tuple(arm.joint_names)
+        self.lower = np.array([j.lower_rad for j in arm.joints])
+        self.upper = np.array([j.upper_rad for j in arm.joints])
+        flange_id = self.model.getFrameId(FLANGE_LINK)
+        flange = self.model.frames[flange_id]
+        T_tool = np.eye(4) if T_flange_palm is None else np.asarray(T_flange_palm, dtype=float)
+        self.T_flange_palm = T_tool.copy()
+        placement = flange.placement * _se3(T_tool)
+        self.model.addFrame(
+            pin.Frame(PALM_LINK, flange.parentJoint, flange_id, placement, pin.FrameType.OP_FRAME)
+        )
+        self.data = self.model.createData()
+        self.frame_ids = {
+            "palm": self.model.getFrameId(PALM_LINK),
+            "flange": self.model.getFrameId(FLANGE_LINK),
+        }
+        self._reach = self._reach_model()
+
+    # ----------------------------------------------------------------- forward kinematics
+    def fk(self, q: np.ndarray, frame: str = "palm") -> np.ndarray:
+        """Pose (4x4) of ``frame`` ("palm" or "flange") in the base frame at ``q`` (rad)."""
+        fid = self.frame_ids[frame]
+        pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return pin.updateFramePlacement(self.model, self.data, fid).homogeneous
+
+    def joint_origins(self, q: np.ndarray) -> np.ndarray:
+        """Origins of the joint frames (7, 3) in the base frame at ``q``."""
+        pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return np.array([self.data.oMi[i].translation for i in range(1, self.model.njoints)])
+
+    # ----------------------------------------------------------------- reach pre-check
+    def _reach_model(self) -> tuple[float, float, np.ndarray] | None:
+        """Shoulder/elbow/wrist reach bounds for a 7-axis S-E-W chain, if this arm is one.
+
+        The shoulder is the origin of joint 2, the elbow that of joint 4, the wrist centre that
+        of joint 6; the check is kept only if those points behave as such on random
+        configurations (it decides nothing when it does not hold).
+        """
+        if self.model.nq != 7:
+            return None
+        zero = np.zeros(7)
+        o = self.joint_origins(zero)
+        L1 = float(np.linalg.norm(o[3] - o[1]))
+        L2 = float(np.linalg.norm(o[5] - o[3]))
+        elbow_limit = max(abs(self.lower[3]), abs(self.upper[3]))
+        # wrist centre in the tool frame: the joint-6 origin seen from the last link
+        T_last = self.data.oMi[7].homogeneous
+        wrist_in_last = np.linalg.inv(T_last) @ np.append(o[5], 1.0)
+        wrist_in_tool = np.linalg.inv(self.T_flange_palm) @ (
+            np.linalg.inv(self.model.frames[self.frame_ids["flange"]].placement.homogeneous)
+            @ wrist_in_last
+        )
+        rng = np.random.default_rng(1)
+        for _ in range(8):
+            q = rng.uniform(self.lower, self.upper)
+            o = self.joint_origins(q)
+            d = np.linalg.norm(o[5] - o[1])
+            expected = math.sqrt(L1 * L1 + L2 * L2 + 2 * L1 * L2 * math.cos(q[3]))
+            wrist = self.fk(q, "palm") @ wrist_in_tool
+            if abs(d - expected) > 1e-9 or np.linalg.norm(wrist[:3] - o[5]) > 1e-9:
+                return None
+        d_max = L1 + L2
+        d_min = math.sqrt(
+            max(L1 * L1 + L2 * L2 + 2 * L1 * L2 * math.cos(min(elbow_limit, math.pi)), 0.0)
+        )
+        self._shoulder = self.joint_origins(zero)[1]
+        return d_min, d_max, wrist_in_tool
+
+    def reach_problem(self, T_target: np.ndarray, frame: str = "palm") -> str | None:
+        """Why the pose is surely out of reach, or None when the pre-check cannot tell."""
+        if self._reach is None:
+            return None
+        d_min, d_max, wrist_in_tool = self._reach
+        T = T_target if frame == "palm" else T_target @ self.T_flange_palm
+        wrist = (T @ wrist_in_tool)[:3]
+        d = float(np.linalg.norm(wrist - self._shoulder))
+        if d > d_max + 1e-6:
+            return f"wrist centre {d:.4f} m from the shoulder, the arm reaches {d_max:.4f} m"
+        if d < d_min - 1e-6:
+            return (
+                f"wrist centre {d:.4f} m from the shoulder, "
+                f"the elbow limit allows no less than {d_min:.4f} m"
+            )
+        return None
+
+    # ----------------------------------------------------------------- inverse kinematics
+    def _descend(
+        self,
+        q: np.ndarray,
+        target: pin.SE3,
+        fid: int,
+        max_iterations: int,
+        pos_tol: float,
+        rot_tol: float,
+    ) -> tuple[np.ndarray, float, float, int]:
+        """Damped least-squares Newton steps from ``q``: (q, position error, angle error, steps)."""
+        model, data = self.model, self.data
+        lower, upper = self.lower, self.upper
+        eye6 = np.eye(6)
+        previous = math.inf
+        stalled = 0
+        pos_err = rot_err = math.inf
+        for iteration in range(1, max_iterations + 1):
+            pin.computeJointJacobians(model, data, q)
+            oMf = pin.updateFramePlacement(model, data, fid)
+            dM = oMf.actInv(target)
+            err = pin.log6(dM).vector
+            pos_err = float(np.linalg.norm(target.translation - oMf.translation))
+            rot_err = float(np.linalg.norm(err[3:]))
+            if pos_err < pos_tol and rot_err < rot_tol:
+                return q, pos_err, rot_err, iteration
+            total = pos_err + 0.1 * rot_err
+            if total > 0.999 * previous:
+                stalled += 1
+                if stalled >= 4:
+                    break
+            else:
+                stalled = 0
+            previous = min(previous, total)
+            J = pin.Jlog6(dM.inverse()) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+            damping = 1e-8 + 1e-2 * min(total, 1.0)
+            dq = J.T @ np.linalg.solve(J @ J.T + damping * eye6, err)
+            # joints held at a limit by the step drop out of it, so the others take over
+            blocked = ((q <= lower) & (dq < 0.0)) | ((q >= upper) & (dq > 0.0))
+            if blocked.any():
+                J[:, blocked] = 0.0
+                dq = J.T @ np.linalg.solve(J @ J.T + damping * eye6, err)
+            step = float(np.max(np.abs(dq)))
+            if step > 1.0:
+                dq *= 1.0 / step
+            q = np.clip(q + dq, lower, upper)
+        return q, pos_err, rot_err, iteration
+
+    def solve(
+        self,
+        T_target: np.ndarray,
+        q_start: np.ndarray,
+        frame: str = "palm",
+        *,
+        max_seeds: int = 40,
+        max_iterations: int = 60,
+        position_tolerance_m: float = POSITION_TOLERANCE_M,
+        orientation_tolerance_rad: float = ORIENTATION_TOLERANCE_RAD,
+        seed: int = 0,
+        extra_seeds: list[np.ndarray] | None = None,
+    ) -> IKSolution:
+        """Configuration (rad, within limits) that puts ``frame`` at ``T_target`` (base frame).
+
+        Tries ``q_start`` first, then ``extra_seeds``, then configurations near ``q_start``,
+        then random ones (from ``seed``: same inputs, same answer). Raises ``IKError``.
+        """
+        started = time.perf_counter()
+        if frame not in self.frame_ids:
+            raise ValueError(f"frame must be one of {sorted(self.frame_ids)}, not {frame!r}")
+        T_target = np.asarray(T_target, dtype=float)
+        q_start = np.asarray(q_start, dtype=float)
+        if q_start.shape != (self.model.nq,):
+            raise ValueError(f"q_start must have {self.model.nq} values, not shape {q_start.shape}")
+        problem = self.reach_problem(T_target, frame)
+        if problem is not None:
+            raise IKError("out_of_reach", problem, math.nan, math.nan, 0, None)
+        fid = self.frame_ids[frame]
+        target = _se3(T_target)
+        rng = np.random.default_rng(seed)
+        span = self.upper - self.lower
+        best: tuple[float, np.ndarray, float, float] | None = None
+        seeds = [np.clip(q_start, self.lower, self.upper)] + [
+            np.asarray(s, dtype=float) for s in extra_seeds or []
+        ]
+        iterations = 0
+        for attempt in range(max_seeds):
+            if attempt < len(seeds):
+                q0 = np.clip(seeds[attempt], self.lower, self.upper)
+            elif attempt < len(seeds) + 3:
+                q0 = np.clip(
+                    q_start + rng.normal(0.0, 0.15, q_start.shape) * span, self.lower, self.upper
+                )
+            else:
+                q0 = rng.uniform(self.lower, self.upper)
+            q, pos_err, rot_err, its = self._descend(
+                q0, target, fid, max_iterations, position_tolerance_m, orientation_tolerance_rad
+            )
+            iterations += its
+            if pos_err < position_tolerance_m and rot_err < orientation_tolerance_rad:
+                pose = self.data.oMf[fid].homogeneous
+                return IKSolution(
+                    q=q,
+                    pose=pose,
+                    position_error_m=pos_err,
+                    orientation_error_rad=rot_err,
+                    iterations=iterations,
+                    seeds_tried=attempt + 1,
+                    solve_time_s=time.perf_counter() - started,
+                )
+            score = pos_err + 0.1 * rot_err
+            if best is None or score < best[0]:
+                best = (score, q.copy(), pos_err, rot_err)
+        assert best is not None
+        _, q_best, pos_err, rot_err = best
+        at_limit = tuple(
+            name
+            for name, value, lo, hi in zip(
+                self.joint_names, q_best, self.lower, self.upper, strict=True
+            )
+            if value <= lo + 1e-6 or value >= hi - 1e-6
+        )
+        if at_limit:
+            raise IKError(
+                "joint_limits",
+                f"best attempt stopped against the limits of {', '.join(at_limit)}",
+                pos_err,
+                rot_err,
+                max_seeds,
+                q_best,
+                at_limit,
+            )
+        raise IKError("not_converged", "no seed converged", pos_err, rot_err, max_seeds, q_best)
+
+    def track(
+        self,
+        T_target: np.ndarray,
+        q_previous: np.ndarray,
+        frame: str = "palm",
+        max_iterations: int = 30,
+    ) -> tuple[np.ndarray, float, float]:
+        """One IK from the previous configuration only (no restarts), for paths sampled finely.
+
+        Returns q and the position/orientation error left; the caller decides what is too much.
+        """
+        q, pos_err, rot_err, _ = self._descend(
+            np.asarray(q_previous, dtype=float),
+            _se3(np.asarray(T_target, dtype=float)),
+            self.frame_ids[frame],
+            max_iterations,
+            1e-9,
+            1e-9,
+        )
+        return q, pos_err, rot_err
+
+
+def pose_errors(T_reached: np.ndarray, T_target: np.ndarray) -> tuple[float, float]:
+    """Position error (m) and orientation error (rad) between two poses (4x4)."""
+    position = float(np.linalg.norm(T_reached[:3, 3] - T_target[:3, 3]))
+    R = T_reached[:3, :3].T @ T_target[:3, :3]
+    return position, float(np.linalg.norm(pin.log3(R)))

@@ -1,0 +1,182 @@
+"""Typed description of a work cell: where the robot, the table and the objects are, how the
+hand is mounted on the flange, and the motion settings the cell allows.
+
+Frames: the cell frame W (z up); the robot base frame B placed in W; the table top frame
+(origin at the centre of the top surface, z up); an object frame O placed on the table top; the
+flange frame F; the palm frame P (origin at the centre of the palm's inner surface, +z out of the
+palm, +y from the wrist towards the middle finger). The hand mount stacks coupler, clamp and hand
+base along the flange z axis, which gives ``T_flange_P``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import Field
+
+from softhand.config.loading import StrictModel, config_path, load_model
+
+Real = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Vec3 = Annotated[list[Real], Field(min_length=3, max_length=3)]
+PositiveVec3 = Annotated[list[Positive], Field(min_length=3, max_length=3)]
+
+
+def rpy_matrix(rpy_rad: list[float] | tuple[float, float, float]) -> np.ndarray:
+    """Rotation matrix of URDF roll-pitch-yaw angles (fixed axes x, then y, then z)."""
+    r, p, y = rpy_rad
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def transform(xyz_m: list[float], rpy_rad: list[float]) -> np.ndarray:
+    """4x4 homogeneous transform from a translation and URDF roll-pitch-yaw angles."""
+    T = np.eye(4)
+    T[:3, :3] = rpy_matrix(rpy_rad)
+    T[:3, 3] = xyz_m
+    return T
+
+
+class Placement(StrictModel):
+    """A frame given by its origin and URDF roll-pitch-yaw angles relative to a parent frame."""
+
+    xyz_m: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    rpy_rad: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    def matrix(self) -> np.ndarray:
+        """The 4x4 transform parent <- this frame."""
+        return transform(self.xyz_m, self.rpy_rad)
+
+
+class TableConfig(StrictModel):
+    """The table as a box; its top frame has its origin at the centre of the top surface."""
+
+    top: Placement  # table top frame in the cell frame
+    size_m: PositiveVec3  # length along top x, width along top y, thickness
+
+
+class ObjectEnvelope(StrictModel):
+    """A simple solid around an object, used for collision checks until meshes are wired in.
+
+    ``size_m`` is the bounding size along the object's x, y, z; a cylinder has its axis on z and
+    radius ``size_m[0] / 2``; a sphere has radius ``size_m[0] / 2``.
+    """
+
+    shape: Literal["box", "cylinder", "sphere"]
+    size_m: PositiveVec3
+    center_xyz_m: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])  # in the object frame
+
+
+class ObjectPlacement(StrictModel):
+    """Where an object rests: its frame O relative to the table top frame."""
+
+    pose: Placement = Field(default_factory=Placement)
+    envelope: ObjectEnvelope
+
+
+class CouplerConfig(StrictModel):
+    """KUKA coupler: a cylinder on the flange, axis along flange z."""
+
+    radius_m: Positive = 0.033
+    length_m: Positive = 0.023
+
+
+class BoxPart(StrictModel):
+    """A box of the mount: its frame sits ``offset_z_m`` above the previous part's top frame."""
+
+    size_m: PositiveVec3
+    offset_z_m: Real
+    center_z_m: Real  # box centre above this part's own frame
+
+
+class HandEnvelope(StrictModel):
+    """A box around the open hand in the palm frame P (collision stand-in for the hand)."""
+
+    size_m: PositiveVec3 = Field(default_factory=lambda: [0.092, 0.20, 0.040])
+    center_xyz_m: Vec3 = Field(default_factory=lambda: [0.0, 0.045, -0.018])
+
+
+class HandMount(StrictModel):
+    """Coupler, clamp and hand base stacked on the flange, then the palm frame P."""
+
+    coupler: CouplerConfig = Field(default_factory=CouplerConfig)
+    clamp: BoxPart
+    hand_base: BoxPart
+    palm: Placement  # palm frame P in the hand base frame
+    hand_envelope: HandEnvelope = Field(default_factory=HandEnvelope)
+
+    def flange_to_parts(self) -> dict[str, np.ndarray]:
+        """Frames of the coupler, clamp, hand base and palm in the flange frame (4x4 each)."""
+        coupler = np.eye(4)
+        clamp = coupler.copy()
+        clamp[2, 3] += self.coupler.length_m + self.clamp.offset_z_m
+        base = clamp.copy()
+        base[2, 3] += self.hand_base.offset_z_m
+        palm = base @ self.palm.matrix()
+        return {"coupler": coupler, "clamp": clamp, "hand_base": base, "palm": palm}
+
+    def T_flange_P(self) -> np.ndarray:
+        """The palm frame P in the flange frame (4x4): the tool frame of the arm."""
+        return self.flange_to_parts()["palm"]
+
+
+class MotionSettings(StrictModel):
+    """Motion limits and distances the cell allows (speeds in the robot base frame)."""
+
+    cycle_s: Positive = 0.001  # FRI cycle the trajectory is sampled at
+    joint_limit_scale: Annotated[float, Field(gt=0, le=1)] = 0.95  # planned fraction of v/a/j
+    approach_distance_m: Positive = 0.10  # pre-grasp back-off along -z of the palm
+    lift_height_m: Positive = 0.10  # lift along the cell's +z after the grasp
+    cartesian_speed_m_s: Positive = 0.10
+    cartesian_acceleration_m_s2: Positive = 0.5
+    cartesian_jerk_m_s3: Positive = 5.0
+    clearance_m: NonNegative = 0.005  # least distance kept from the table and the object
+
+
+class CellConfig(StrictModel):
+    """One real (or twin) work cell."""
+
+    name: str
+    arm: str = "lwr4"  # arm config name (configs/arm/)
+    robot_base: Placement = Field(default_factory=Placement)  # base frame B in the cell frame
+    home_q_rad: Annotated[list[Real], Field(min_length=1)]  # start configuration by default
+    table: TableConfig
+    objects: dict[str, ObjectPlacement] = Field(default_factory=dict)
+    hand_mount: HandMount
+    motion: MotionSettings = Field(default_factory=MotionSettings)
+
+    def T_W_B(self) -> np.ndarray:
+        """Robot base frame in the cell frame (4x4)."""
+        return self.robot_base.matrix()
+
+    def T_W_table_top(self) -> np.ndarray:
+        """Table top frame in the cell frame (4x4)."""
+        return self.table.top.matrix()
+
+    def T_B_O(self, object_name: str) -> np.ndarray:
+        """Object frame O in the robot base frame (4x4); ``KeyError`` if not placed here."""
+        placement = self.objects[object_name]
+        T_W_O = self.T_W_table_top() @ placement.pose.matrix()
+        return np.linalg.inv(self.T_W_B()) @ T_W_O
+
+
+def load_cell(name_or_path: str | Path = "lab") -> CellConfig:
+    """Load ``configs/cells/<name>.yaml`` (or a file path) into a ``CellConfig``."""
+    return load_model(CellConfig, config_path("cells", name_or_path))
