@@ -1,0 +1,35 @@
+# The reference paper's campaign (Bonilla et al., "Grasping with Soft Hands", section IV):
+# 50 random surface points x 8 rolls about the palm normal, palm 5 mm outside the surface,
+# clouds of 10 out of the 40 nearest mesh points, 3 s on the support then 2 s without it.
+# The paper gives no number for the speed tolerance or the in-hand distance: the values here
+# are this project's choices (1 cm/s, 10 mm), as is the 1 ms physics step.
+name: paper
+seed: 20140601
+strategy: surface
+n_rolls: 8
+surface:
+  n_points: 50
+  standoff_m: 0.005
+  roll_reference: object_z   # roll 0: palm +y along object +z projected on the tangent plane
+sphere:                      # the baseline, used with strategy: sphere
+  radius_m: null             # bounding-box half diagonal + standoff_m
+  standoff_m: 0.005
+  center: bounds_center
+  azimuths_deg: [0, 36, 72, 108, 144, 180, 216, 252, 288, 324]
+  elevations_deg: [-30, 0, 30, 60, 85]   # 10 x 5 points x 8 rolls = 400 attempts, as above
+  roll_reference: object_z
+cloud:
+  neighbours: 40
+  size: 10
+  pool_points: 2000
+trial:
+  phase1_s: 3.0
+  phase2_s: 2.0
+  speed_tolerance_mps: 0.01
+  in_hand_distance_m: 0.01
+  time_step_s: 0.001
+early_stop:
+  enabled: false
+  check_period_s: 0.05
+  fall_drop_m: 0.05
+  settle_window_s: 0.5

@@ -1,0 +1,108 @@
+"""Typed grasp-campaign parameters: how palm poses are sampled and how each trial is judged.
+
+One YAML file per campaign in ``configs/campaigns/`` (``paper.yaml`` follows the reference
+paper; ``quick.yaml`` is a small demo). Lengths in metres, times in seconds, angles in degrees.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import Field, model_validator
+
+from softhand.config.loading import StrictModel, config_path, load_model
+
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Degrees = Annotated[float, Field(ge=-360, le=360, allow_inf_nan=False)]
+Elevation = Annotated[float, Field(ge=-90, le=90, allow_inf_nan=False)]
+Count = Annotated[int, Field(ge=1, le=100_000)]
+
+
+class SurfaceSampling(StrictModel):
+    """The paper's strategy: palm facing a random surface point from just outside it."""
+
+    n_points: Count = 50  # surface points of the first stage (the paper: 50)
+    standoff_m: NonNegative = 0.005  # palm origin this far outside the surface (the paper: 5 mm)
+    # Roll 0 has palm +y along this object axis projected onto the tangent plane; object +x
+    # (or +y when the reference is x) when the normal is parallel to it.
+    roll_reference: Literal["object_z", "object_x"] = "object_z"
+
+
+class SphereSampling(StrictModel):
+    """The paper's baseline: palm on a sphere about the object's centre, facing the centre."""
+
+    radius_m: Positive | None = None  # None: the object's bounding-box half diagonal + standoff
+    standoff_m: NonNegative = 0.005  # only used when radius_m is None
+    center: Literal["bounds_center", "origin"] = "bounds_center"
+    azimuths_deg: Annotated[list[Degrees], Field(min_length=1)] = Field(
+        default_factory=lambda: [36.0 * k for k in range(10)]
+    )
+    elevations_deg: Annotated[list[Elevation], Field(min_length=1)] = Field(
+        default_factory=lambda: [-30.0, 0.0, 30.0, 60.0, 85.0]
+    )
+    roll_reference: Literal["object_z", "object_x"] = "object_z"
+
+
+class CloudSearch(StrictModel):
+    """Second stage: neighbourhoods ("clouds") around each successful surface point."""
+
+    neighbours: Count = 40  # the k closest pool points to the successful one (the paper: 40)
+    size: Count = 10  # of which this many are tried, chosen at random (the paper: 10)
+    pool_points: Count = 2000  # area-uniform surface samples the neighbours are taken from
+
+    @model_validator(mode="after")
+    def _size_fits(self) -> CloudSearch:
+        if self.size > self.neighbours:
+            raise ValueError(f"size {self.size} exceeds neighbours {self.neighbours}")
+        if self.neighbours > self.pool_points:
+            raise ValueError(f"neighbours {self.neighbours} exceeds pool_points {self.pool_points}")
+        return self
+
+
+class TrialTiming(StrictModel):
+    """Phases and verdict of one trial (the paper: 3 s on the support, 2 s without)."""
+
+    phase1_s: Positive = 3.0  # object on its support while the hand closes
+    phase2_s: Positive = 2.0  # support removed, motor torque kept
+    speed_tolerance_mps: Positive = 0.01  # stable if the object is slower than this at the end
+    in_hand_distance_m: Positive = 0.01  # ...and some hand link is at most this far from it
+    time_step_s: Annotated[float, Field(gt=0, le=0.01, allow_inf_nan=False)] = 0.001
+
+
+class EarlyStop(StrictModel):
+    """Ending a trial before its full length once the verdict can no longer change."""
+
+    enabled: bool = False
+    check_period_s: Positive = 0.05  # how often the verdict is checked during phase 2
+    fall_drop_m: Positive = 0.05  # unstable for certain once the object fell this far
+    settle_window_s: Positive = 0.5  # stable for certain after this long of hand and object at rest
+
+
+class CampaignConfig(StrictModel):
+    """All the parameters of a campaign, besides the object and the hand model."""
+
+    name: str
+    seed: Annotated[int, Field(ge=0)]
+    strategy: Literal["surface", "sphere"] = "surface"
+    n_rolls: Count = 8  # rotations about the palm normal per point (the paper: 8)
+    surface: SurfaceSampling = SurfaceSampling()
+    sphere: SphereSampling = SphereSampling()
+    cloud: CloudSearch = CloudSearch()
+    trial: TrialTiming = TrialTiming()
+    early_stop: EarlyStop = EarlyStop()
+
+    @property
+    def first_stage_attempts(self) -> int:
+        """Number of attempts of the first stage (the paper: 50 x 8 = 400)."""
+        if self.strategy == "surface":
+            points = self.surface.n_points
+        else:
+            points = len(self.sphere.azimuths_deg) * len(self.sphere.elevations_deg)
+        return points * self.n_rolls
+
+
+def load_campaign(name_or_path: str | Path = "paper") -> CampaignConfig:
+    """Load ``configs/campaigns/<name>.yaml`` (or a YAML path) into a ``CampaignConfig``."""
+    return load_model(CampaignConfig, config_path("campaigns", name_or_path))
