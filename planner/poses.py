@@ -1,0 +1,215 @@
+"""Palm poses to try: the paper's surface strategy, its sphere baseline, and cloud neighbourhoods.
+
+Every pose is a 4x4 homogeneous ``T_O_P``: the palm frame P in the object frame O. P has its
+origin at the centre of the palm's inner surface, +z out of the palm (the way it faces), +y from
+the wrist towards the middle finger, x = y cross z (right-handed).
+
+Roll convention (both strategies): roll 0 has palm +y along the reference axis of O (object +z
+by default) projected onto the plane normal to palm +z; when palm +z is parallel to that axis
+(within ``PARALLEL_SINE``) the fallback axis is used instead (object +x for a z reference,
+object +y for an x reference). Roll k turns roll 0 by +2 pi k / n_rolls about palm +z
+(right-hand rule).
+
+Randomness only from the ``numpy.random.Generator`` passed in; ``stage_rng`` derives the
+generator of each stage and cloud from the campaign seed, independent of the order of work.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+
+from softhand.config.campaign import CampaignConfig
+
+PARALLEL_SINE = 1e-3
+"""Below this sine between palm +z and the roll reference axis the fallback axis is used."""
+
+RollReference = Literal["object_z", "object_x"]
+
+_AXES: dict[str, tuple[np.ndarray, np.ndarray]] = {
+    "object_z": (np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])),
+    "object_x": (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class SurfaceSamples:
+    """Points spread uniformly by area on the mesh, each with its face's outward unit normal."""
+
+    points_m: np.ndarray  # (n, 3), object frame
+    normals: np.ndarray  # (n, 3), unit, outward
+    face_index: np.ndarray  # (n,), the mesh face each point lies on
+
+    def __len__(self) -> int:
+        return len(self.points_m)
+
+
+def stage_rng(seed: int, stage: int, index: int = 0) -> np.random.Generator:
+    """The generator of one stage (0: first stage, 1: clouds, 2: cloud pool) and item."""
+    return np.random.default_rng(np.random.SeedSequence([seed, stage, index]))
+
+
+def sample_surface(mesh: trimesh.Trimesh, count: int, rng: np.random.Generator) -> SurfaceSamples:
+    """``count`` area-uniform surface points with outward normals (the mesh must be outward)."""
+    points, face = trimesh.sample.sample_surface(mesh, count, seed=rng)
+    normals = np.asarray(mesh.face_normals)[face]
+    return SurfaceSamples(np.asarray(points, dtype=np.float64), normals, np.asarray(face))
+
+
+def roll_zero_y(palm_z: np.ndarray, reference: RollReference = "object_z") -> np.ndarray:
+    """Palm +y of roll 0 for each palm +z in ``palm_z`` (..., 3): see the module's convention."""
+    axis, fallback = _AXES[reference]
+    palm_z = np.asarray(palm_z, dtype=np.float64)
+    sine = np.linalg.norm(np.cross(palm_z, axis), axis=-1)
+    ref = np.where((sine < PARALLEL_SINE)[..., None], fallback, axis)
+    y = ref - np.sum(ref * palm_z, axis=-1, keepdims=True) * palm_z
+    return y / np.linalg.norm(y, axis=-1, keepdims=True)
+
+
+def palm_frames(origins_m: np.ndarray, palm_z: np.ndarray, n_rolls: int,
+                reference: RollReference = "object_z") -> np.ndarray:
+    """(n, n_rolls, 4, 4) poses with the given origins and palm +z, rolled about palm +z."""
+    origins_m = np.atleast_2d(np.asarray(origins_m, dtype=np.float64))
+    z = np.atleast_2d(np.asarray(palm_z, dtype=np.float64))
+    z = z / np.linalg.norm(z, axis=1, keepdims=True)
+    y0 = roll_zero_y(z, reference)
+    x0 = np.cross(y0, z)
+    angle = 2 * np.pi * np.arange(n_rolls) / n_rolls
+    c, s = np.cos(angle)[None, :, None], np.sin(angle)[None, :, None]
+    x = c * x0[:, None, :] + s * y0[:, None, :]
+    y = -s * x0[:, None, :] + c * y0[:, None, :]
+    poses = np.zeros((len(z), n_rolls, 4, 4))
+    poses[..., :3, 0] = x
+    poses[..., :3, 1] = y
+    poses[..., :3, 2] = z[:, None, :]
+    poses[..., :3, 3] = origins_m[:, None, :]
+    poses[..., 3, 3] = 1.0
+    return poses
+
+
+def surface_palm_poses(points_m: np.ndarray, normals: np.ndarray, *, standoff_m: float,
+                       n_rolls: int, reference: RollReference = "object_z") -> np.ndarray:
+    """The paper's strategy: (n, n_rolls, 4, 4) poses facing each point from ``standoff_m`` out.
+
+    Palm origin = point + standoff_m * normal; palm +z = -normal (the palm faces the object).
+    """
+    n = np.asarray(normals, dtype=np.float64)
+    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+    origins = np.asarray(points_m, dtype=np.float64) + standoff_m * n
+    return palm_frames(origins, -n, n_rolls, reference)
+
+
+def sphere_palm_poses(center_m: np.ndarray, radius_m: float, azimuths_rad: np.ndarray,
+                      elevations_rad: np.ndarray, n_rolls: int,
+                      reference: RollReference = "object_z") -> np.ndarray:
+    """The baseline: (n_az * n_el, n_rolls, 4, 4) poses on a sphere, palm +z at its centre.
+
+    Point (i, j) of azimuth i and elevation j is row ``i * n_el + j``; the origin is
+    center + radius (cos el cos az, cos el sin az, sin el).
+    """
+    az, el = np.meshgrid(np.asarray(azimuths_rad, float), np.asarray(elevations_rad, float),
+                         indexing="ij")
+    az, el = az.ravel(), el.ravel()
+    direction = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    origins = np.asarray(center_m, dtype=np.float64) + radius_m * direction
+    return palm_frames(origins, -direction, n_rolls, reference)
+
+
+def neighbourhood(pool_points_m: np.ndarray, center_m: np.ndarray, k: int, m: int,
+                  rng: np.random.Generator, tree: cKDTree | None = None) -> np.ndarray:
+    """Indices into ``pool_points_m`` of ``m`` points drawn without replacement from the ``k``
+    nearest to ``center_m`` (the paper's cloud: 10 of the 40 closest mesh points).
+
+    Pass a prebuilt ``tree`` of the pool when asking many times.
+    """
+    if not 1 <= m <= k <= len(pool_points_m):
+        raise ValueError(f"need 1 <= m ({m}) <= k ({k}) <= pool size ({len(pool_points_m)})")
+    tree = tree if tree is not None else cKDTree(pool_points_m)
+    _, nearest = tree.query(np.asarray(center_m, dtype=np.float64), k=k)
+    nearest = np.atleast_1d(nearest)
+    return nearest[rng.choice(k, size=m, replace=False)]
+
+
+@dataclass(frozen=True, eq=False)
+class FirstStage:
+    """The first stage of a campaign: ``poses[i, k]`` is point i at roll k."""
+
+    poses: np.ndarray  # (n_points, n_rolls, 4, 4) T_O_P
+    samples: SurfaceSamples | None  # the surface points (surface strategy only)
+
+
+def sphere_center_and_radius(mesh: trimesh.Trimesh, campaign: CampaignConfig) -> tuple[
+        np.ndarray, float]:
+    """Centre and radius of the baseline's sphere for this object and campaign."""
+    sphere = campaign.sphere
+    bounds = np.asarray(mesh.bounds, dtype=np.float64)
+    center = bounds.mean(axis=0) if sphere.center == "bounds_center" else np.zeros(3)
+    if sphere.radius_m is not None:
+        return center, float(sphere.radius_m)
+    half_diagonal = float(np.max(np.linalg.norm(
+        np.array([[x, y, z] for x in bounds[:, 0] for y in bounds[:, 1] for z in bounds[:, 2]])
+        - center, axis=1)))
+    return center, half_diagonal + sphere.standoff_m
+
+
+def first_stage(mesh: trimesh.Trimesh, campaign: CampaignConfig) -> FirstStage:
+    """The campaign's first-stage poses for this mesh, from the campaign seed alone."""
+    if campaign.strategy == "surface":
+        spec = campaign.surface
+        samples = sample_surface(mesh, spec.n_points, stage_rng(campaign.seed, 0))
+        poses = surface_palm_poses(samples.points_m, samples.normals, standoff_m=spec.standoff_m,
+                                   n_rolls=campaign.n_rolls, reference=spec.roll_reference)
+        return FirstStage(poses, samples)
+    center, radius = sphere_center_and_radius(mesh, campaign)
+    sphere = campaign.sphere
+    poses = sphere_palm_poses(center, radius, np.deg2rad(sphere.azimuths_deg),
+                              np.deg2rad(sphere.elevations_deg), campaign.n_rolls,
+                              sphere.roll_reference)
+    return FirstStage(poses, None)
+
+
+def cloud_pool(mesh: trimesh.Trimesh, campaign: CampaignConfig) -> SurfaceSamples:
+    """The area-uniform surface points clouds are drawn from (fixed by the campaign seed)."""
+    return sample_surface(mesh, campaign.cloud.pool_points, stage_rng(campaign.seed, 2))
+
+
+def cloud_poses(pool: SurfaceSamples, center_m: np.ndarray, campaign: CampaignConfig,
+                cloud_index: int, tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One cloud around a successful point: (pool indices (m,), poses (m, n_rolls, 4, 4)).
+
+    The random choice comes from ``stage_rng(seed, 1, cloud_index)``.
+    """
+    spec = campaign.cloud
+    chosen = neighbourhood(pool.points_m, center_m, spec.neighbours, spec.size,
+                           stage_rng(campaign.seed, 1, cloud_index), tree)
+    poses = surface_palm_poses(pool.points_m[chosen], pool.normals[chosen],
+                               standoff_m=campaign.surface.standoff_m, n_rolls=campaign.n_rolls,
+                               reference=campaign.surface.roll_reference)
+    return chosen, poses
+
+
+def pose_from_xyz_quat(values: np.ndarray) -> np.ndarray:
+    """4x4 pose from (x, y, z, qx, qy, qz, qw) (metres; quaternion normalised here)."""
+    from scipy.spatial.transform import Rotation
+
+    v = np.asarray(values, dtype=np.float64)
+    if v.shape != (7,) or not np.all(np.isfinite(v)) or np.linalg.norm(v[3:]) < 1e-9:
+        raise ValueError(f"expected 7 finite numbers x y z qx qy qz qw, got {values!r}")
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_quat(v[3:] / np.linalg.norm(v[3:])).as_matrix()
+    pose[:3, 3] = v[:3]
+    return pose
+
+
+def pose_to_xyz_quat(pose: np.ndarray) -> np.ndarray:
+    """(x, y, z, qx, qy, qz, qw) of a 4x4 pose, quaternion with qw >= 0."""
+    from scipy.spatial.transform import Rotation
+
+    q = Rotation.from_matrix(np.asarray(pose)[:3, :3]).as_quat()
+    if q[3] < 0:
+        q = -q
+    return np.concatenate([np.asarray(pose)[:3, 3], q])
