@@ -262,3 +262,36 @@ def write_rrd(db: GraspDB, campaigns: list[CampaignRow], path: str | Path) -> Pa
     rec.flush(blocking=True)
     rec.disconnect()
     return path
+
+
+def ranked_grasps(db: GraspDB, object_name: str) -> list[dict[str, Any]]:
+    """Stable grasps of an object's campaigns, best first: most stable grasps in their cloud,
+    then lowest net force, then trial id. Each with its pose, CI, NF and cloud."""
+    from planner.indices import cloud_stats
+
+    campaigns = db.campaigns(object_name)
+    if not campaigns:
+        known = ", ".join(db.object_names()) or "none"
+        raise ReportError(f"{db.path}: no campaign for object {object_name!r} (objects: {known})")
+    out = []
+    for c in campaigns:
+        trials = db.trials(c.id)
+        in_cloud = {s.center: s.stable for s in cloud_stats(trials)}
+        for t in trials:
+            if t.verdict != "stable":
+                continue
+            cloud = t.cloud if t.stage == 2 else t.point_index
+            out.append({
+                "trial_id": t.id, "campaign_id": c.id, "task_key": t.task_key,
+                "stage": t.stage, "cloud": cloud, "cloud_stable": in_cloud.get(cloud, 0),
+                "point_index": t.point_index, "roll_index": t.roll_index,
+                "T_O_P": [list(r) for r in t.T_O_P],
+                "closure_index_pct": t.closure_index_pct, "net_force_N": t.net_force_N,
+                "final_q_rad": t.final_q_rad, "hand_sha256": c.hand_sha256,
+                "mesh_sha256": c.mesh_sha256,
+            })
+    inf = float("inf")
+    out.sort(key=lambda g: (-g["cloud_stable"],
+                            inf if g["net_force_N"] is None else g["net_force_N"],
+                            g["trial_id"]))
+    return out

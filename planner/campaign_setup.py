@@ -1,0 +1,175 @@
+"""From what the user names (object, hand, campaign file, seed, strategy) to what the campaign
+engine runs: database records, the geometry of palm poses, and the workers' trial spec.
+
+This is the one place that knows the object loader, the pose sampler and the campaign config;
+the engine (``planner.campaign``) only sees records, a ``CampaignGeometry`` and a ``TrialSpec``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner.campaign import CampaignGeometry, TrialSpec
+from planner.grasp_db import HandModelRecord, ObjectRecord, campaign_identity
+from softhand.errors import InputError
+
+DEFAULT_FACTORY = "planner.campaign:pybullet_trial_runner"
+TRIAL_FACTORY_ENV = "SOFTHAND_TRIAL_FACTORY"
+"""Test hook: ``module:callable`` building a stand-in trial runner (never set it for real runs)."""
+
+
+@dataclass
+class CampaignInputs:
+    """Everything one ``softhand plan`` run needs, resolved and hashed."""
+
+    name: str
+    object_record: ObjectRecord
+    hand_record: HandModelRecord
+    strategy: str
+    seed: int
+    params: dict[str, Any]
+    geometry: CampaignGeometry
+    spec: TrialSpec
+
+    @property
+    def identity(self) -> str:
+        return self.spec.identity
+
+
+def _campaign_config(campaign_ref: str | Path, seed: int | None, strategy: str | None) -> Any:
+    from softhand.config.campaign import load_campaign
+
+    config = load_campaign(campaign_ref)
+    update: dict[str, Any] = {}
+    if seed is not None:
+        update["seed"] = seed
+    if strategy is not None:
+        if strategy not in STRATEGY_NAMES:
+            raise InputError(f"--strategy {strategy!r}: choose paper or sphere")
+        update["strategy"] = STRATEGY_NAMES[strategy]
+    return config.model_copy(update=update) if update else config
+
+
+def _campaign_name(campaign_ref: str | Path) -> str:
+    return Path(str(campaign_ref)).stem
+
+
+def hand_record(hand_ref: str | Path) -> HandModelRecord:
+    """The hand model as the database keys it: the SHA-256 of its YAML file."""
+    from softhand.config import file_sha256
+    from softhand.config.hand import hand_config_path, load_hand
+
+    path = hand_config_path(hand_ref)
+    hand = load_hand(path)  # validates: a broken file fails here, with its field
+    return HandModelRecord(hand.name, file_sha256(path), path.read_text(encoding="utf-8"))
+
+
+def object_record(obj: Any) -> ObjectRecord:
+    """The object as the database keys it."""
+    return ObjectRecord(
+        name=obj.name,
+        source=str(obj.source),
+        mesh_sha256=obj.mesh_sha256,
+        mass_kg=float(obj.mass_kg),
+        friction=float(obj.friction),
+        scale=float(getattr(obj, "scale", 1.0)),
+        details={
+            "dimensions_m": [float(v) for v in obj.dimensions_m],
+            "volume_m3": float(obj.volume_m3),
+            "watertight": bool(obj.watertight),
+        },
+    )
+
+
+def campaign_params(config: Any) -> dict[str, Any]:
+    """The campaign's parameters as stored (seed and strategy are kept in their own columns)."""
+    data = config.model_dump(mode="json")
+    data.pop("seed", None)
+    data.pop("strategy", None)
+    return data
+
+
+def build_geometry(obj: Any, config: Any) -> CampaignGeometry:
+    """Candidate points, palm poses and clouds for the configured strategy and seed.
+
+    Point indices: ``0 .. n-1`` are the first stage's points (surface samples, or the sphere's
+    palm positions for the baseline), ``n ..`` the cloud pool's surface samples. Clouds are
+    searched around surface points only: the baseline runs its first stage alone, as in the
+    paper.
+    """
+    from scipy.spatial import cKDTree
+
+    from planner import poses
+
+    first = poses.first_stage(obj.mesh, config)
+    stage1_poses = np.asarray(first.poses)  # (n, n_rolls, 4, 4)
+    n = len(stage1_poses)
+    if first.samples is None:  # sphere baseline: the palm position and its outward direction
+        points = stage1_poses[:, 0, :3, 3]
+        normals = -stage1_poses[:, 0, :3, 2]
+        return CampaignGeometry(points, normals, list(range(n)),
+                                lambda i: list(stage1_poses[i]), None)
+    pool = poses.cloud_pool(obj.mesh, config)
+    tree = cKDTree(pool.points_m)
+    points = np.concatenate([first.samples.points_m, pool.points_m])
+    normals = np.concatenate([first.samples.normals, pool.normals])
+
+    def palm_poses(index: int) -> list[np.ndarray]:
+        if index < n:
+            return list(stage1_poses[index])
+        j = index - n
+        return list(poses.surface_palm_poses(
+            pool.points_m[j : j + 1], pool.normals[j : j + 1],
+            standoff_m=config.surface.standoff_m, n_rolls=config.n_rolls,
+            reference=config.surface.roll_reference,
+        )[0])
+
+    def cloud_members(center: int) -> list[int]:
+        chosen, _ = poses.cloud_poses(pool, first.samples.points_m[center], config, center, tree)
+        return [n + int(j) for j in chosen]
+
+    return CampaignGeometry(points, normals, list(range(n)), palm_poses, cloud_members)
+
+
+STRATEGY_NAMES = {"paper": "surface", "surface": "surface", "sphere": "sphere"}
+"""Command-line strategy names onto the campaign config's (``paper`` is the surface one)."""
+
+
+def prepare_campaign(
+    object_ref: str,
+    *,
+    campaign_ref: str | Path = "quick",
+    seed: int | None = None,
+    strategy: str | None = None,
+    hand_ref: str | Path = "softhand",
+    mass_kg: float | None = None,
+    scale: float = 1.0,
+) -> CampaignInputs:
+    """Load and hash everything a campaign depends on."""
+    from planner.objects import load_object
+
+    config = _campaign_config(campaign_ref, seed, strategy)
+    hand = hand_record(hand_ref)
+    obj = load_object(object_ref, mass_kg=mass_kg, scale=scale)
+    record = object_record(obj)
+    params = campaign_params(config)
+    identity = campaign_identity(record, hand.sha256, params, int(config.seed),
+                                 str(config.strategy))
+    factory = os.environ.get(TRIAL_FACTORY_ENV) or DEFAULT_FACTORY
+    if ":" not in factory:
+        raise InputError(f"{TRIAL_FACTORY_ENV}={factory!r}: expected 'module:callable'")
+    spec = TrialSpec(
+        factory=factory, identity=identity, object_ref=str(object_ref), mass_kg=mass_kg,
+        scale=scale, hand_ref=str(hand_ref), campaign=config,
+    )
+    geometry = build_geometry(obj, config)
+    return CampaignInputs(
+        name=_campaign_name(campaign_ref), object_record=record, hand_record=hand,
+        strategy=str(config.strategy), seed=int(config.seed), params=params,
+        geometry=geometry, spec=spec,
+    )
