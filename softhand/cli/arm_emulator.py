@@ -1,7 +1,145 @@
-"""Commands of this family are added by the issue that builds them."""
+"""``softhand arm-emulator``: the simulated KUKA controller speaking FRI 1.x over UDP."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated
 
 import typer
+
+from softhand.errors import InputError
+
+
+def parse_address(text: str, option: str) -> tuple[str, int]:
+    """``HOST:PORT`` into a tuple; a bad value is an ``InputError`` naming the option."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host:
+        raise InputError(f"{option} {text!r}: expected HOST:PORT")
+    try:
+        number = int(port)
+    except ValueError:
+        raise InputError(f"{option} {text!r}: port {port!r} is not a number") from None
+    if not 0 <= number <= 65535:
+        raise InputError(f"{option} {text!r}: port {number} outside 0..65535")
+    return host, number
+
+
+def _status_dict(emulator) -> dict:
+    st = emulator.status()
+    return {
+        "address": f"{emulator.address[0]}:{emulator.address[1]}",
+        "remote": f"{emulator.remote[0]}:{emulator.remote[1]}",
+        "period_ms": emulator.settings.period_s * 1e3,
+        "state": st.state.name,
+        "quality": st.quality.name,
+        "krl_state": st.krl_state.name,
+        "reason": st.reason.name,
+        "cycles": st.cycle,
+        "miss_counter": st.miss_counter,
+        "bridged_misses": st.bridged_misses,
+        "late_answers": st.late_answers,
+        "invalid_datagrams": st.invalid_datagrams,
+        "overruns": st.overruns,
+        "fallbacks": emulator.fallbacks,
+        "answer_rate": st.answer_rate,
+        "latency_ms": st.latency_s * 1e3,
+        "jitter_ms": st.jitter_s * 1e3,
+        "commanded_rad": [round(float(v), 6) for v in st.commanded_rad],
+        "transitions": [
+            {"cycle": t.cycle, "from": t.old.name, "to": t.new.name, "reason": t.reason.name}
+            for t in emulator.transitions
+        ],
+    }
+
+
+def arm_emulator(
+    remote: Annotated[
+        str, typer.Option("--remote", help="HOST:PORT of the remote PC (the FRI client).")
+    ],
+    period_ms: Annotated[
+        int, typer.Option("--period-ms", min=1, max=100, help="FRI cycle, 1..100 ms.")
+    ] = 1,
+    bind: Annotated[
+        str, typer.Option("--bind", help="HOST:PORT of the controller's own socket.")
+    ] = "127.0.0.1:0",
+    arm: Annotated[str, typer.Option("--arm", help="Arm config name or YAML file.")] = "lwr4",
+    entry_cycles: Annotated[
+        int,
+        typer.Option(
+            "--entry-cycles", min=1, help="Packets at PERFECT quality before command mode."
+        ),
+    ] = 100,
+    duration_s: Annotated[
+        float | None, typer.Option("--duration-s", min=0.0, help="Stop after this long.")
+    ] = None,
+    status_every_s: Annotated[
+        float, typer.Option("--status-every-s", min=0.0, help="Print a status line this often.")
+    ] = 0.0,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the final status as JSON.")
+    ] = False,
+) -> None:
+    """Run the simulated FRI controller: measurement packets to --remote every --period-ms.
+
+    It plays the KRL program of docs/fri.md: command mode on request, once timing is kept.
+
+    It stops the arm on bad quality or bad commands. Ctrl-C or SIGTERM ends it.
+
+    Example: softhand arm-emulator --remote 127.0.0.1:49938 --period-ms 1
+    """
+    import gc
+    import signal
+    import threading
+    import time
+
+    from arm_driver.emulator import ControllerEmulator, EmulatorSettings
+    from softhand.config.arm import load_arm
+
+    remote_addr = parse_address(remote, "--remote")
+    bind_addr = parse_address(bind, "--bind")
+    config = load_arm(arm)
+    settings = EmulatorSettings(period_s=period_ms / 1000.0, entry_cycles=entry_cycles)
+    emulator = ControllerEmulator(remote_addr, settings, arm=config, bind=bind_addr)
+    stop = threading.Event()
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    gc.freeze()
+    emulator.start()
+    if not as_json:
+        typer.echo(
+            f"FRI controller on {emulator.address[0]}:{emulator.address[1]} -> "
+            f"remote {emulator.remote[0]}:{emulator.remote[1]}, period {period_ms} ms",
+        )
+    started = time.monotonic()
+    next_status = started + status_every_s
+    try:
+        while not stop.is_set():
+            now = time.monotonic()
+            if duration_s is not None and now - started >= duration_s:
+                break
+            if status_every_s > 0 and now >= next_status:
+                next_status += status_every_s
+                st = emulator.status()
+                typer.echo(
+                    f"{st.state.name} {st.quality.name} KRL {st.krl_state.name} "
+                    f"cycles {st.cycle} misses {st.miss_counter} bridged {st.bridged_misses}"
+                )
+            stop.wait(0.05)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emulator.stop()
+        signal.signal(signal.SIGTERM, previous)
+    summary = _status_dict(emulator)
+    if as_json:
+        typer.echo(json.dumps(summary))
+    else:
+        typer.echo(
+            f"stopped after {summary['cycles']} cycles: {summary['state']} "
+            f"{summary['quality']}, misses {summary['miss_counter']}, "
+            f"fallbacks {summary['fallbacks']}"
+        )
 
 
 def register(app: typer.Typer) -> None:
     """Add this family's commands to the ``softhand`` app."""
+    app.command("arm-emulator")(arm_emulator)
