@@ -49,7 +49,8 @@ class SurfaceSamples:
 
 
 def stage_rng(seed: int, stage: int, index: int = 0) -> np.random.Generator:
-    """The generator of one stage (0: first stage, 1: clouds, 2: cloud pool) and item."""
+    """A generator per use: 0 the point pool, 1 the first-stage choice, 2 a cloud (index: its
+    centre), so results do not depend on the order in which work is done."""
     return np.random.default_rng(np.random.SeedSequence([seed, stage, index]))
 
 
@@ -135,11 +136,55 @@ def neighbourhood(pool_points_m: np.ndarray, center_m: np.ndarray, k: int, m: in
 
 
 @dataclass(frozen=True, eq=False)
-class FirstStage:
-    """The first stage of a campaign: ``poses[i, k]`` is point i at roll k."""
+class CampaignPoints:
+    """The candidate points of a surface campaign, as in the paper: the "points of the mesh".
 
-    poses: np.ndarray  # (n_points, n_rolls, 4, 4) T_O_P
-    samples: SurfaceSamples | None  # the surface points (surface strategy only)
+    ``pool`` holds ``surface.pool_points`` area-uniform samples; the first stage tries the
+    ``surface.n_points`` pool indices in ``stage1`` (drawn without replacement); a cloud tries
+    pool points near a successful one. A point index is always an index into ``pool``.
+    """
+
+    pool: SurfaceSamples
+    stage1: np.ndarray  # (n_points,) pool indices, in the order they are tried
+
+    def tree(self) -> cKDTree:
+        """KD-tree of the pool (build once when asking for many clouds)."""
+        return cKDTree(self.pool.points_m)
+
+
+def campaign_points(mesh: trimesh.Trimesh, campaign: CampaignConfig) -> CampaignPoints:
+    """The pool and the first-stage choice, from the campaign seed alone."""
+    spec = campaign.surface
+    pool = sample_surface(mesh, spec.pool_points, stage_rng(campaign.seed, 0))
+    stage1 = stage_rng(campaign.seed, 1).choice(spec.pool_points, size=spec.n_points,
+                                                replace=False)
+    return CampaignPoints(pool, np.asarray(stage1, dtype=np.int64))
+
+
+def point_poses(points: CampaignPoints, index: int, campaign: CampaignConfig) -> np.ndarray:
+    """(n_rolls, 4, 4) paper-strategy poses at pool point ``index``."""
+    spec = campaign.surface
+    return surface_palm_poses(points.pool.points_m[index][None], points.pool.normals[index][None],
+                              standoff_m=spec.standoff_m, n_rolls=campaign.n_rolls,
+                              reference=spec.roll_reference)[0]
+
+
+def cloud_members(points: CampaignPoints, center_index: int, campaign: CampaignConfig,
+                  tree: cKDTree | None = None) -> np.ndarray:
+    """Pool indices of the cloud around pool point ``center_index``.
+
+    ``cloud.size`` of the ``cloud.neighbours`` pool points nearest to the centre (the centre
+    itself excluded: it was tried already), chosen by ``stage_rng(seed, 2, center_index)`` so a
+    cloud does not depend on which other clouds ran.
+    """
+    spec = campaign.cloud
+    tree = tree if tree is not None else points.tree()
+    center = points.pool.points_m[center_index]
+    _, nearest = tree.query(center, k=spec.neighbours + 1)
+    nearest = np.asarray(nearest)
+    nearest = nearest[nearest != center_index][: spec.neighbours]
+    rng = stage_rng(campaign.seed, 2, int(center_index))
+    return nearest[rng.choice(len(nearest), size=spec.size, replace=False)]
 
 
 def sphere_center_and_radius(mesh: trimesh.Trimesh, campaign: CampaignConfig) -> tuple[
@@ -150,46 +195,38 @@ def sphere_center_and_radius(mesh: trimesh.Trimesh, campaign: CampaignConfig) ->
     center = bounds.mean(axis=0) if sphere.center == "bounds_center" else np.zeros(3)
     if sphere.radius_m is not None:
         return center, float(sphere.radius_m)
-    half_diagonal = float(np.max(np.linalg.norm(
-        np.array([[x, y, z] for x in bounds[:, 0] for y in bounds[:, 1] for z in bounds[:, 2]])
-        - center, axis=1)))
+    corners = np.array([[x, y, z] for x in bounds[:, 0] for y in bounds[:, 1]
+                        for z in bounds[:, 2]])
+    half_diagonal = float(np.max(np.linalg.norm(corners - center, axis=1)))
     return center, half_diagonal + sphere.standoff_m
 
 
-def first_stage(mesh: trimesh.Trimesh, campaign: CampaignConfig) -> FirstStage:
-    """The campaign's first-stage poses for this mesh, from the campaign seed alone."""
-    if campaign.strategy == "surface":
-        spec = campaign.surface
-        samples = sample_surface(mesh, spec.n_points, stage_rng(campaign.seed, 0))
-        poses = surface_palm_poses(samples.points_m, samples.normals, standoff_m=spec.standoff_m,
-                                   n_rolls=campaign.n_rolls, reference=spec.roll_reference)
-        return FirstStage(poses, samples)
+def sphere_campaign_poses(mesh: trimesh.Trimesh, campaign: CampaignConfig) -> np.ndarray:
+    """(n_az * n_el, n_rolls, 4, 4) baseline poses for this object (point i * n_el + j)."""
     center, radius = sphere_center_and_radius(mesh, campaign)
     sphere = campaign.sphere
-    poses = sphere_palm_poses(center, radius, np.deg2rad(sphere.azimuths_deg),
-                              np.deg2rad(sphere.elevations_deg), campaign.n_rolls,
-                              sphere.roll_reference)
-    return FirstStage(poses, None)
+    return sphere_palm_poses(center, radius, np.deg2rad(sphere.azimuths_deg),
+                             np.deg2rad(sphere.elevations_deg), campaign.n_rolls,
+                             sphere.roll_reference)
 
 
-def cloud_pool(mesh: trimesh.Trimesh, campaign: CampaignConfig) -> SurfaceSamples:
-    """The area-uniform surface points clouds are drawn from (fixed by the campaign seed)."""
-    return sample_surface(mesh, campaign.cloud.pool_points, stage_rng(campaign.seed, 2))
+def pose_at(mesh: trimesh.Trimesh, campaign: CampaignConfig, point_index: int,
+            roll: int) -> np.ndarray:
+    """One campaign pose: pool point (surface) or grid point (sphere) ``point_index``, ``roll``.
 
-
-def cloud_poses(pool: SurfaceSamples, center_m: np.ndarray, campaign: CampaignConfig,
-                cloud_index: int, tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """One cloud around a successful point: (pool indices (m,), poses (m, n_rolls, 4, 4)).
-
-    The random choice comes from ``stage_rng(seed, 1, cloud_index)``.
+    Raises ``IndexError`` naming the valid range when either index is out of it.
     """
-    spec = campaign.cloud
-    chosen = neighbourhood(pool.points_m, center_m, spec.neighbours, spec.size,
-                           stage_rng(campaign.seed, 1, cloud_index), tree)
-    poses = surface_palm_poses(pool.points_m[chosen], pool.normals[chosen],
-                               standoff_m=campaign.surface.standoff_m, n_rolls=campaign.n_rolls,
-                               reference=campaign.surface.roll_reference)
-    return chosen, poses
+    if not 0 <= roll < campaign.n_rolls:
+        raise IndexError(f"roll {roll} is outside 0..{campaign.n_rolls - 1}")
+    if campaign.strategy == "surface":
+        count = campaign.surface.pool_points
+        if not 0 <= point_index < count:
+            raise IndexError(f"point index {point_index} is outside 0..{count - 1}")
+        return point_poses(campaign_points(mesh, campaign), point_index, campaign)[roll]
+    poses = sphere_campaign_poses(mesh, campaign)
+    if not 0 <= point_index < len(poses):
+        raise IndexError(f"point index {point_index} is outside 0..{len(poses) - 1}")
+    return poses[point_index, roll]
 
 
 def pose_from_xyz_quat(values: np.ndarray) -> np.ndarray:

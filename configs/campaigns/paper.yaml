@@ -10,6 +10,7 @@ n_rolls: 8
 surface:
   n_points: 50
   standoff_m: 0.005
+  pool_points: 2000
   roll_reference: object_z   # roll 0: palm +y along object +z projected on the tangent plane
 sphere:                      # the baseline, used with strategy: sphere
   radius_m: null             # bounding-box half diagonal + standoff_m
@@ -21,7 +22,6 @@ sphere:                      # the baseline, used with strategy: sphere
 cloud:
   neighbours: 40
   size: 10
-  pool_points: 2000
 trial:
   phase1_s: 3.0
   phase2_s: 2.0

@@ -7,11 +7,11 @@ n_rolls: 4
 surface:
   n_points: 6
   standoff_m: 0.005
+  pool_points: 1000
   roll_reference: object_z
 cloud:
   neighbours: 20
   size: 3
-  pool_points: 1000
 trial:
   phase1_s: 3.0
   phase2_s: 2.0

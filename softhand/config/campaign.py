@@ -24,6 +24,7 @@ class SurfaceSampling(StrictModel):
     """The paper's strategy: palm facing a random surface point from just outside it."""
 
     n_points: Count = 50  # surface points of the first stage (the paper: 50)
+    pool_points: Count = 2000  # area-uniform "mesh points" the first stage and clouds draw from
     standoff_m: NonNegative = 0.005  # palm origin this far outside the surface (the paper: 5 mm)
     # Roll 0 has palm +y along this object axis projected onto the tangent plane; object +x
     # (or +y when the reference is x) when the normal is parallel to it.
@@ -50,14 +51,11 @@ class CloudSearch(StrictModel):
 
     neighbours: Count = 40  # the k closest pool points to the successful one (the paper: 40)
     size: Count = 10  # of which this many are tried, chosen at random (the paper: 10)
-    pool_points: Count = 2000  # area-uniform surface samples the neighbours are taken from
 
     @model_validator(mode="after")
     def _size_fits(self) -> CloudSearch:
         if self.size > self.neighbours:
             raise ValueError(f"size {self.size} exceeds neighbours {self.neighbours}")
-        if self.neighbours > self.pool_points:
-            raise ValueError(f"neighbours {self.neighbours} exceeds pool_points {self.pool_points}")
         return self
 
 
@@ -92,6 +90,15 @@ class CampaignConfig(StrictModel):
     cloud: CloudSearch = CloudSearch()
     trial: TrialTiming = TrialTiming()
     early_stop: EarlyStop = EarlyStop()
+
+    @model_validator(mode="after")
+    def _pool_fits(self) -> CampaignConfig:
+        pool = self.surface.pool_points
+        if self.surface.n_points > pool:
+            raise ValueError(f"surface.n_points {self.surface.n_points} exceeds pool_points {pool}")
+        if self.cloud.neighbours >= pool:
+            raise ValueError(f"cloud.neighbours {self.cloud.neighbours} must be below pool_points")
+        return self
 
     @property
     def first_stage_attempts(self) -> int:
