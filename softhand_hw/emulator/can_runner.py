@@ -78,5 +78,5 @@ class CanEmulator(EmulatorRunner):
 
     def stop(self, timeout_s: float = 2.0) -> None:
         super().stop(timeout_s)
-        if self._thread is None:
+        if not self.running:  # never started, or its loop has ended: release here
             self._shutdown()

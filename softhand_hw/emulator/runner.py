@@ -37,6 +37,7 @@ class EmulatorRunner(ABC):
         self.requests = 0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self.running = False
         self._later: list[tuple[float, int, Reply]] = []
         self._order = count()
 
@@ -60,6 +61,7 @@ class EmulatorRunner(ABC):
 
     def run(self) -> None:
         """Serve until ``stop()``."""
+        self.running = True
         try:
             next_tick = self.clock()
             while not self._stop.is_set():
@@ -76,6 +78,7 @@ class EmulatorRunner(ABC):
                     self._serve(frames)
                 self._flush_later()
         finally:
+            self.running = False
             self._shutdown()
 
     def _serve(self, frames: list[Frame]) -> None:
