@@ -6,8 +6,9 @@ arm: lwr4
 robot_base:            # the base sits on the table top, at the cell origin
   xyz_m: [0.0, 0.0, 0.0]
   rpy_rad: [0.0, 0.0, 0.0]
-# Start configuration when no measured one is given: elbow up, palm facing down over the table.
-home_q_rad: [0.0, 0.5, 0.0, -1.6, 0.0, 1.0, 0.0]
+# Start configuration when no measured one is given: elbow up, palm facing down over the table
+# (palm about 0.64 m in front of the base, 0.56 m above the table top, fingers pointing away).
+home_q_rad: [0.0, -0.4, 0.0, 1.7, 0.0, 1.0, 0.0]
 table:
   top:
     xyz_m: [0.45, 0.0, 0.0]

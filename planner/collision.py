@@ -1,0 +1,185 @@
+"""Collision check of arm and hand against the table and the object, sample by sample (PyBullet).
+
+Everything is placed in the robot base frame: the arm with its mount and hand (the URDF of
+``planner.arm_model``), the table as a box, the object as its envelope. A sample collides when a
+checked link comes closer than the clearance to an obstacle. Which links are checked against
+what depends on the segment: the hand is meant to reach the object on the approach and carries
+it on the lift, so there only the arm proper is held away from the object (see ``OBJECT_RULES``).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import numpy as np
+
+from planner.arm_model import FLANGE_LINK, arm_urdf, link_name
+from planner.motion_errors import MotionError
+from planner.trajectory import Segment
+from softhand.config.arm import ArmConfig
+from softhand.config.cell import CellConfig
+
+# per segment name: which links are kept off the object ("all", "arm" = up to the flange, "none")
+OBJECT_RULES = {"transfer": "all", "approach": "arm", "lift": "none"}
+
+
+class CollisionError(MotionError):
+    """A sample of a trajectory brings a link too close to an obstacle."""
+
+    def __init__(self, segment: str, sample: int, link: str, obstacle: str, distance_m: float):
+        self.segment = segment
+        self.sample = sample
+        self.link = link
+        self.obstacle = obstacle
+        self.distance_m = distance_m
+        super().__init__(
+            f"segment {segment!r} sample {sample}: link {link} is {distance_m * 1e3:.1f} mm from "
+            f"the {obstacle} (penetration if negative)"
+        )
+
+
+def _quaternion_xyzw(R: np.ndarray) -> list[float]:
+    """Unit quaternion (x, y, z, w) of a rotation matrix."""
+    w = np.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2.0
+    x = np.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2.0
+    y = np.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2.0
+    z = np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0
+    x = np.copysign(x, R[2, 1] - R[1, 2])
+    y = np.copysign(y, R[0, 2] - R[2, 0])
+    z = np.copysign(z, R[1, 0] - R[0, 1])
+    return [float(x), float(y), float(z), float(w)]
+
+
+class CollisionChecker:
+    """A private PyBullet (DIRECT) scene of the cell; use as a context manager or ``close()``."""
+
+    def __init__(
+        self,
+        arm: ArmConfig,
+        cell: CellConfig,
+        object_name: str | None = None,
+        clearance_m: float | None = None,
+        hand_urdf: str | None = None,
+    ) -> None:
+        import pybullet as p
+
+        self._p = p
+        self.clearance_m = cell.motion.clearance_m if clearance_m is None else clearance_m
+        self.client = p.connect(p.DIRECT)
+        try:
+            self._load(arm, cell, object_name, hand_urdf)
+        except Exception:
+            p.disconnect(self.client)
+            raise
+
+    def _load(self, arm, cell, object_name, hand_urdf) -> None:
+        p, cid = self._p, self.client
+        fd, path = tempfile.mkstemp(suffix=".urdf")
+        try:
+            with os.fdopen(fd, "w") as handle:
+                handle.write(arm_urdf(arm, cell.hand_mount, hand_urdf))
+            self.robot = p.loadURDF(path, useFixedBase=True, physicsClientId=cid)
+        finally:
+            os.unlink(path)
+        self.link_names: dict[int, str] = {}
+        self.joint_index: list[int] = []
+        names = arm.joint_names
+        by_name = {}
+        for i in range(p.getNumJoints(self.robot, physicsClientId=cid)):
+            info = p.getJointInfo(self.robot, i, physicsClientId=cid)
+            self.link_names[i] = info[12].decode()
+            by_name[info[1].decode()] = i
+        self.joint_index = [by_name[n] for n in names]
+        arm_links = {link_name(n) for n in names} | {FLANGE_LINK}
+        self.arm_link_ids = {i for i, n in self.link_names.items() if n in arm_links}
+        self.all_link_ids = set(self.link_names)  # the base link (-1) stands on its own mount
+        T_B_W = np.linalg.inv(cell.T_W_B())
+        top = cell.T_W_table_top()
+        centre = top.copy()
+        centre[:3, 3] = top[:3, 3] - top[:3, 2] * (cell.table.size_m[2] / 2.0)
+        self.obstacles: dict[str, int] = {}
+        self.obstacles["table"] = self._box(np.asarray(cell.table.size_m) / 2.0, T_B_W @ centre)
+        self.object_name = object_name
+        if object_name is not None:
+            placement = cell.objects[object_name]
+            envelope = placement.envelope
+            T = cell.T_B_O(object_name)
+            T[:3, 3] = T[:3, 3] + T[:3, :3] @ np.asarray(envelope.center_xyz_m)
+            size = np.asarray(envelope.size_m)
+            if envelope.shape == "box":
+                shape = p.createCollisionShape(
+                    p.GEOM_BOX, halfExtents=(size / 2).tolist(), physicsClientId=cid
+                )
+            elif envelope.shape == "cylinder":
+                shape = p.createCollisionShape(
+                    p.GEOM_CYLINDER,
+                    radius=float(size[0] / 2),
+                    height=float(size[2]),
+                    physicsClientId=cid,
+                )
+            else:
+                shape = p.createCollisionShape(
+                    p.GEOM_SPHERE, radius=float(size[0] / 2), physicsClientId=cid
+                )
+            self.obstacles["object"] = self._place(shape, T)
+
+    def _box(self, half_extents: np.ndarray, T: np.ndarray) -> int:
+        p = self._p
+        shape = p.createCollisionShape(
+            p.GEOM_BOX, halfExtents=half_extents.tolist(), physicsClientId=self.client
+        )
+        return self._place(shape, T)
+
+    def _place(self, shape: int, T: np.ndarray) -> int:
+        return self._p.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=shape,
+            basePosition=T[:3, 3].tolist(),
+            baseOrientation=_quaternion_xyzw(T[:3, :3]),
+            physicsClientId=self.client,
+        )
+
+    def close(self) -> None:
+        if self.client is not None:
+            self._p.disconnect(self.client)
+            self.client = None
+
+    def __enter__(self) -> CollisionChecker:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def set_configuration(self, q: np.ndarray) -> None:
+        p, cid = self._p, self.client
+        for index, value in zip(self.joint_index, q, strict=True):
+            p.resetJointState(self.robot, index, float(value), physicsClientId=cid)
+
+    def closest(self, q: np.ndarray, obstacle: str, links: set[int]) -> tuple[str, float] | None:
+        """The checked link nearest to ``obstacle`` within the clearance at ``q``, or None."""
+        p = self._p
+        self.set_configuration(q)
+        hits = p.getClosestPoints(
+            self.robot,
+            self.obstacles[obstacle],
+            distance=self.clearance_m,
+            physicsClientId=self.client,
+        )
+        worst: tuple[str, float] | None = None
+        for hit in hits:
+            if hit[3] in links and (worst is None or hit[8] < worst[1]):
+                worst = (self.link_names[hit[3]], float(hit[8]))
+        return worst
+
+    def check_segment(self, segment: Segment) -> None:
+        """Raise ``CollisionError`` at the first sample of ``segment`` that comes too close."""
+        rule = OBJECT_RULES.get(segment.name, "all")
+        pairs = [("table", self.all_link_ids)]
+        if "object" in self.obstacles and rule != "none":
+            pairs.append(("object", self.all_link_ids if rule == "all" else self.arm_link_ids))
+        for k, q in enumerate(segment.q):
+            for obstacle, links in pairs:
+                worst = self.closest(q, obstacle, links)
+                if worst is not None:
+                    raise CollisionError(segment.name, k, worst[0], obstacle, worst[1])
