@@ -27,6 +27,7 @@ rolling_joint:
   virtual_mass_kg: 0.0005      # small, not zero: PyBullet needs a mass on every link
   half_limits: {lower_rad: 0.0, upper_rad: 0.785}   # [PISA] each half 0..0.785 rad
   gear_max_force_Nm: 20.0      # strength of the gear constraint (well above any joint torque)
+  gear_erp: 1.0                # the gear corrects the whole gap between the halves every step
 
 # Finger frame: the finger points along +y, flexion (axis +x) curls it towards +z.
 # Abduction axes are chosen so that a positive R adducts the finger towards the middle one:
@@ -101,9 +102,14 @@ stiffness_Nm_per_rad: [0.8, 0.8, 1.6,
                        1.0, 0.5, 0.5, 0.5,
                        1.0, 0.5, 0.5, 0.5]
 
-dissipation:
-  viscous_Nms_per_rad: 0.002   # per whole joint; the paper modelled Coulomb friction via damping
-  coulomb_Nm: 0.005            # dry friction of each half-joint (elastic bands, pins)
+joint_dynamics:
+  # [PAPER] modelled the joints' Coulomb friction through damping; so does the twin.
+  # [FACTS 2] a MuJoCo SoftHand-style model uses damping 0.04 and armature 0.001. The twin takes a
+  # tenth of that armature (the reflected inertia of tendon and motor, about each joint axis; the
+  # link masses stay real) and the matching damping, which holds the 6-9 g phalanges stable at a
+  # 1 ms step and still closes the hand in about a second, as the real hand does.
+  damping_Nms_per_rad: 0.02
+  armature_kg_m2: 1.0e-4
 
 motor:
   max_torque_Nm: 1.5           # [PLUG]

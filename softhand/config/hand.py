@@ -71,15 +71,16 @@ class RollingJoint(StrictModel):
     virtual_mass_kg: Positive
     half_limits: Limits  # each half; the whole joint spans twice this
     gear_max_force_Nm: Positive  # strength of the constraint that keeps the halves equal
+    gear_erp: Annotated[float, Field(gt=0, le=1)]  # share of a half-gap corrected per step
 
 
 class Synergy(StrictModel):
     R: list[Real]  # adaptive synergy ratios, one per joint (the 19 of joint_names)
 
 
-class Dissipation(StrictModel):
-    viscous_Nms_per_rad: NonNegative  # joint damping
-    coulomb_Nm: NonNegative  # joint dry friction (an implicit velocity motor)
+class JointDynamics(StrictModel):
+    damping_Nms_per_rad: NonNegative  # viscous, per whole joint (stands for friction too)
+    armature_kg_m2: NonNegative  # reflected tendon/motor inertia added about each joint axis
 
 
 class Motor(StrictModel):
@@ -123,7 +124,7 @@ class HandConfig(StrictModel):
     rolling_joint: RollingJoint
     synergy: Synergy
     stiffness_Nm_per_rad: list[NonNegative]  # K, one per joint
-    dissipation: Dissipation
+    joint_dynamics: JointDynamics
     motor: Motor
     closing_profile: TorqueProfile
     contact: Contact

@@ -1,0 +1,154 @@
+"""The SoftHand twin in PyBullet, actuated by the adaptive synergy ``tau = R^T eta - K q``.
+
+The hand is loaded from the URDF that ``hand_model`` generates from the config. Every step the
+twin reads the half-joint angles, sums the halves into the 19 hand joints, computes the synergy
+torque of each hand joint and applies it to both of its halves (the generalised force of
+``q = q_a + q_b``); a gear constraint keeps the halves equal, as in the paper's simulator. Joint
+friction is modelled through damping, as in the paper.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Sequence
+
+import numpy as np
+import pybullet as p
+
+from sim_twin.hand_model import PALM_LINK, half_joints, hand_urdf
+from softhand.config.hand import HandConfig
+
+Pose = tuple[Sequence[float], Sequence[float]]  # position (m), quaternion (x, y, z, w)
+IDENTITY_POSE: Pose = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+
+
+class SoftHandTwin:
+    """One SoftHand in a PyBullet world, its palm fixed at ``palm_pose`` (palm frame in world)."""
+
+    def __init__(self, client: int, hand: HandConfig, palm_pose: Pose = IDENTITY_POSE,
+                 fixed: bool = True) -> None:
+        self.client = client
+        self.config = hand
+        self.joint_names = hand.joint_names
+        with tempfile.TemporaryDirectory(prefix="softhand-urdf-") as folder:
+            path = os.path.join(folder, "softhand.urdf")
+            with open(path, "w", encoding="utf-8") as f:
+                f.write(hand_urdf(hand))
+            self.body = p.loadURDF(
+                path, basePosition=palm_pose[0], baseOrientation=palm_pose[1],
+                useFixedBase=fixed, flags=p.URDF_USE_INERTIA_FROM_FILE,
+                physicsClientId=client,
+            )
+        self._index_links()
+        self._configure_dynamics()
+        self._add_gear_constraints()
+        n_hand, n_half = len(self.joint_names), len(self.half_indices)
+        # M maps half-joint angles to hand joint angles (q = M q_half); M^T maps torques back.
+        self.half_to_hand = np.zeros((n_hand, n_half))
+        for col, hj in enumerate(self._half):
+            self.half_to_hand[hj.hand_joint, col] = 1.0
+        self.R = np.asarray(hand.synergy.R, dtype=float)
+        self.K = np.asarray(hand.stiffness_Nm_per_rad, dtype=float)
+        self.damping = hand.joint_dynamics.damping_Nms_per_rad
+        self.limits = hand.joint_limits_rad
+        self._torque_half = np.zeros(n_half)
+
+    def _index_links(self) -> None:
+        by_name = {}
+        self.link_index: dict[str, int] = {PALM_LINK: -1}
+        for j in range(p.getNumJoints(self.body, physicsClientId=self.client)):
+            info = p.getJointInfo(self.body, j, physicsClientId=self.client)
+            by_name[info[1].decode()] = j
+            self.link_index[info[12].decode()] = j
+        self.link_names = {i: n for n, i in self.link_index.items()}
+        self._half = half_joints(self.config)
+        self.half_indices = [by_name[hj.urdf_name] for hj in self._half]
+        self._joint_by_name = by_name
+
+    def _configure_dynamics(self) -> None:
+        c = self.config.contact
+        for link in self.link_index.values():
+            p.changeDynamics(
+                self.body, link, lateralFriction=c.lateral_friction,
+                spinningFriction=c.spinning_friction, rollingFriction=c.rolling_friction,
+                restitution=c.restitution, linearDamping=0.0, angularDamping=0.0,
+                jointDamping=0.0, physicsClientId=self.client,
+            )
+        # Free the joints: PyBullet's default velocity motors would hold them in place.
+        p.setJointMotorControlArray(
+            self.body, self.half_indices, p.VELOCITY_CONTROL,
+            forces=[0.0] * len(self.half_indices), physicsClientId=self.client,
+        )
+
+    def _add_gear_constraints(self) -> None:
+        self.gear_constraints: list[int] = []
+        force = self.config.rolling_joint.gear_max_force_Nm
+        erp = self.config.rolling_joint.gear_erp
+        for finger in self.config.fingers:
+            for i in range(len(finger.phalanges)):
+                a = self._joint_by_name[f"{finger.name}_j{i + 1}_a"]
+                b = self._joint_by_name[f"{finger.name}_j{i + 1}_b"]
+                cid = p.createConstraint(
+                    self.body, a, self.body, b, jointType=p.JOINT_GEAR, jointAxis=[1, 0, 0],
+                    parentFramePosition=[0, 0, 0], childFramePosition=[0, 0, 0],
+                    physicsClientId=self.client,
+                )
+                # gearRatio -1 keeps the two halves turning equally (Bullet's sign convention).
+                p.changeConstraint(cid, gearRatio=-1.0, maxForce=force, erp=erp,
+                                   physicsClientId=self.client)
+                self.gear_constraints.append(cid)
+
+    # --- state ---------------------------------------------------------------------------
+
+    def half_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Angles (rad) and speeds (rad/s) of every URDF half-joint, in URDF order."""
+        states = p.getJointStates(self.body, self.half_indices, physicsClientId=self.client)
+        q = np.array([s[0] for s in states])
+        dq = np.array([s[1] for s in states])
+        return q, dq
+
+    def joint_angles(self) -> np.ndarray:
+        """The 19 hand joint angles (rad): rolling joints as the sum of their halves."""
+        return self.half_to_hand @ self.half_state()[0]
+
+    def max_half_gap(self) -> float:
+        """Largest difference (rad) between the two halves of any rolling joint."""
+        q, _ = self.half_state()
+        gaps = [abs(q[i] - q[i + 1]) for i, hj in enumerate(self._half[:-1])
+                if hj.urdf_name.endswith("_a")]
+        return max(gaps) if gaps else 0.0
+
+    def closure_index(self, q: np.ndarray | None = None) -> float:
+        """Eq. 4 of the paper: mean over flexion joints of final angle over maximum, percent."""
+        q = self.joint_angles() if q is None else q
+        flex = self.config.is_flexion
+        return float(100.0 * np.mean(q[flex] / self.limits[flex, 1]))
+
+    def link_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """World pose (position, quaternion xyzw) of every link, palm included."""
+        base = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        poses = {PALM_LINK: (np.array(base[0]), np.array(base[1]))}
+        indices = [i for i in self.link_names if i >= 0]
+        states = p.getLinkStates(self.body, indices, computeForwardKinematics=True,
+                                 physicsClientId=self.client)
+        for i, s in zip(indices, states, strict=True):
+            poses[self.link_names[i]] = (np.array(s[4]), np.array(s[5]))
+        return poses
+
+    # --- actuation -----------------------------------------------------------------------
+
+    def synergy_torques(self, eta_Nm: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Hand joint torques tau = R eta - K q - c dq (N m) for hand joint angles and speeds."""
+        return self.R * eta_Nm - self.K * q - self.damping * dq
+
+    def apply_synergy(self, eta_Nm: float) -> None:
+        """Set this step's half-joint torques from the synergy torque ``eta_Nm``."""
+        q_half, dq_half = self.half_state()
+        M = self.half_to_hand
+        tau = self.synergy_torques(eta_Nm, M @ q_half, M @ dq_half)
+        np.matmul(M.T, tau, out=self._torque_half)
+        p.setJointMotorControlArray(
+            self.body, self.half_indices, p.TORQUE_CONTROL, forces=self._torque_half,
+            physicsClientId=self.client,
+        )
