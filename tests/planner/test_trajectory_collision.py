@@ -1,0 +1,76 @@
+"""Collision checks of sampled trajectories against the table and the object."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from motion_fixtures import lab
+
+from planner.collision import CollisionChecker, CollisionError
+from planner.ik import ArmKinematics
+from planner.motion import plan_grasp_motion
+from planner.trajectory import JointLimits, Segment, plan_joint_motion
+
+CYCLE = 0.001
+
+
+@pytest.fixture(scope="module")
+def scene():
+    arm, cell = lab()
+    kin = ArmKinematics(arm, cell.hand_mount.T_flange_P())
+    with CollisionChecker(arm, cell, "cup") as checker:
+        yield arm, cell, kin, checker
+
+
+def _top_grasp(cell, height_m: float) -> np.ndarray:
+    T_O_P = np.eye(4)
+    T_O_P[:3, :3] = np.array([[0, 1, 0], [1, 0, 0], [0, 0, -1]]).T  # palm down, fingers +x
+    T_O_P[:3, 3] = [0.0, 0.0, height_m]
+    return cell.T_B_O("cup") @ T_O_P
+
+
+def test_home_is_clear(scene):
+    _, cell, _, checker = scene
+    checker.check_segment(Segment("transfer", np.array([cell.home_q_rad]), CYCLE))
+
+
+def test_motion_into_the_table_is_stopped_at_the_first_sample_that_touches(scene):
+    arm, cell, kin, checker = scene
+    q_side = np.array(cell.home_q_rad)
+    q_side[0] = 1.2  # turned away from the cup
+    q_low = q_side.copy()
+    q_low[1] = -1.6  # shoulder tipped forward: the hand goes down through the table top
+    segment = plan_joint_motion(q_side, q_low, JointLimits.from_arm(arm), CYCLE)
+    with pytest.raises(CollisionError) as caught:
+        checker.check_segment(segment)
+    error = caught.value
+    assert error.obstacle == "table" and error.segment == "transfer"
+    assert error.distance_m < checker.clearance_m
+    k = error.sample
+    all_links = checker.all_link_ids
+    assert checker.closest(segment.q[k], "table", all_links) is not None
+    assert checker.closest(segment.q[k - 1], "table", all_links) is None
+    # independent look: the lowest point of the hand envelope is near the table top there
+    T_palm = kin.fk(segment.q[k])
+    assert T_palm[2, 3] < 0.15
+
+
+def test_hand_inside_the_object_counts_only_where_it_should(scene):
+    _, cell, kin, checker = scene
+    # palm 3 cm inside the top of the cup envelope (10 cm tall)
+    q = kin.solve(_top_grasp(cell, 0.07), np.array(cell.home_q_rad)).q
+    with pytest.raises(CollisionError) as caught:
+        checker.check_segment(Segment("transfer", q[None, :], CYCLE))
+    assert caught.value.obstacle == "object"
+    assert caught.value.link in ("palm", "hand_base", "clamp", "coupler")
+    # on the approach only the arm is kept off the object, on the lift not even that
+    checker.check_segment(Segment("approach", q[None, :], CYCLE))
+    checker.check_segment(Segment("lift", q[None, :], CYCLE))
+
+
+def test_grasp_motion_passes_both_checks(scene):
+    _, cell, kin, checker = scene
+    motion = plan_grasp_motion(
+        kin, cell, _top_grasp(cell, 0.105), np.array(cell.home_q_rad), checker
+    )
+    assert motion.summary()["checks"] == {"joint_limits": "passed", "collision": "passed"}
