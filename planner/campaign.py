@@ -448,7 +448,8 @@ class SilentProgress:
 
 
 class TerminalProgress:
-    """A tqdm bar on a terminal; plain lines (about every 5 %, at most every 10 s) when piped."""
+    """A tqdm bar on a terminal; when piped, a plain line every 5 % (at most one a second, at
+    least one every 10 s) and at the end of each stage."""
 
     def __init__(self, label: str, stream: Any = None, tty: bool | None = None) -> None:
         self.label = label
@@ -487,8 +488,9 @@ class TerminalProgress:
             return
         step = max(1, self._total // 20)
         now = time.monotonic()
-        if (self._done - self._last_line_done >= step or now - self._last_line_s >= 10.0
-                or self._done == self._total):
+        since_s = now - self._last_line_s
+        if (self._done == self._total or since_s >= 10.0
+                or (self._done - self._last_line_done >= step and since_s >= 1.0)):
             self._line()
 
     def _line(self) -> None:

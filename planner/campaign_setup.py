@@ -97,43 +97,26 @@ def campaign_params(config: Any) -> dict[str, Any]:
 def build_geometry(obj: Any, config: Any) -> CampaignGeometry:
     """Candidate points, palm poses and clouds for the configured strategy and seed.
 
-    Point indices: ``0 .. n-1`` are the first stage's points (surface samples, or the sphere's
-    palm positions for the baseline), ``n ..`` the cloud pool's surface samples. Clouds are
-    searched around surface points only: the baseline runs its first stage alone, as in the
-    paper.
+    Surface strategy: point indices are indices into the campaign's pool of mesh points
+    (``planner.poses.campaign_points``); stage 1 tries the pool points it drew, clouds pick
+    pool points near a successful one. Sphere baseline: the points are the sphere's palm
+    positions (normal = outward direction) and only the first stage runs, as in the paper.
     """
-    from scipy.spatial import cKDTree
-
     from planner import poses
 
-    first = poses.first_stage(obj.mesh, config)
-    stage1_poses = np.asarray(first.poses)  # (n, n_rolls, 4, 4)
-    n = len(stage1_poses)
-    if first.samples is None:  # sphere baseline: the palm position and its outward direction
-        points = stage1_poses[:, 0, :3, 3]
-        normals = -stage1_poses[:, 0, :3, 2]
-        return CampaignGeometry(points, normals, list(range(n)),
-                                lambda i: list(stage1_poses[i]), None)
-    pool = poses.cloud_pool(obj.mesh, config)
-    tree = cKDTree(pool.points_m)
-    points = np.concatenate([first.samples.points_m, pool.points_m])
-    normals = np.concatenate([first.samples.normals, pool.normals])
-
-    def palm_poses(index: int) -> list[np.ndarray]:
-        if index < n:
-            return list(stage1_poses[index])
-        j = index - n
-        return list(poses.surface_palm_poses(
-            pool.points_m[j : j + 1], pool.normals[j : j + 1],
-            standoff_m=config.surface.standoff_m, n_rolls=config.n_rolls,
-            reference=config.surface.roll_reference,
-        )[0])
-
-    def cloud_members(center: int) -> list[int]:
-        chosen, _ = poses.cloud_poses(pool, first.samples.points_m[center], config, center, tree)
-        return [n + int(j) for j in chosen]
-
-    return CampaignGeometry(points, normals, list(range(n)), palm_poses, cloud_members)
+    if config.strategy == "sphere":
+        grid = np.asarray(poses.sphere_campaign_poses(obj.mesh, config))  # (n, rolls, 4, 4)
+        return CampaignGeometry(grid[:, 0, :3, 3], -grid[:, 0, :3, 2], list(range(len(grid))),
+                                lambda i: list(grid[i]), None)
+    points = poses.campaign_points(obj.mesh, config)
+    tree = points.tree()
+    return CampaignGeometry(
+        points_m=points.pool.points_m,
+        normals=points.pool.normals,
+        stage1_points=[int(i) for i in points.stage1],
+        poses=lambda i: list(poses.point_poses(points, i, config)),
+        cloud_members=lambda c: [int(j) for j in poses.cloud_members(points, c, config, tree)],
+    )
 
 
 STRATEGY_NAMES = {"paper": "surface", "surface": "surface", "sphere": "sphere"}
@@ -155,7 +138,9 @@ def prepare_campaign(
 
     config = _campaign_config(campaign_ref, seed, strategy)
     hand = hand_record(hand_ref)
-    obj = load_object(object_ref, mass_kg=mass_kg, scale=scale)
+    # the mesh is enough here (its hash does not depend on the convex parts); workers that
+    # simulate load the decomposition themselves, from the on-disk cache
+    obj = load_object(object_ref, mass_kg=mass_kg, scale=scale, decompose_convex=False)
     record = object_record(obj)
     params = campaign_params(config)
     identity = campaign_identity(record, hand.sha256, params, int(config.seed),

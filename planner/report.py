@@ -259,7 +259,7 @@ def write_rrd(db: GraspDB, campaigns: list[CampaignRow], path: str | Path) -> Pa
                 net_force_N=float("nan") if t.net_force_N is None else t.net_force_N,
                 reason=t.reason,
             ), static=True)
-    rec.flush(blocking=True)
+    rec.flush(timeout_sec=30.0)
     rec.disconnect()
     return path
 

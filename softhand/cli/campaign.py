@@ -10,6 +10,8 @@ from typing import Annotated, Any
 
 import typer
 
+from softhand.errors import InputError
+
 DB_HELP = "grasp database file (SQLite)"
 DEFAULT_DB = "grasps.sqlite"
 
@@ -26,7 +28,8 @@ def plan(
         str | None, typer.Option(help="pose strategy: paper (surface) or sphere (baseline)")
     ] = None,
     workers: Annotated[
-        int | None, typer.Option(help="local worker processes (default: all cores)")
+        int | None,
+        typer.Option(help="local worker processes (default: all cores; 0: in this process)"),
     ] = None,
     dask: Annotated[
         str | None, typer.Option(help="run on a Dask cluster at tcp://HOST:PORT instead")
@@ -53,9 +56,9 @@ def plan(
     from planner.report import campaign_reports, format_tables, report_json
 
     if strategy is not None and strategy not in ("paper", "surface", "sphere"):
-        raise typer.BadParameter(f"{strategy!r}: choose paper or sphere", param_hint="--strategy")
+        raise InputError(f"--strategy {strategy!r}: choose paper or sphere")
     if workers is not None and workers < 0:
-        raise typer.BadParameter(f"{workers}: need at least 1", param_hint="--workers")
+        raise InputError(f"--workers {workers}: need 1 or more (0 runs in this process)")
     inputs = prepare_campaign(
         object_ref, campaign_ref=campaign, seed=seed, strategy=strategy, hand_ref=hand,
         mass_kg=mass_kg, scale=scale,
@@ -176,7 +179,7 @@ def grasps_list(
     from planner.report import ranked_grasps
 
     if top is not None and top < 1:
-        raise typer.BadParameter(f"{top}: need at least 1", param_hint="--top")
+        raise InputError(f"--top {top}: need at least 1")
     with GraspDB(db, create=False) as store:
         grasps = ranked_grasps(store, object_name)
     if top is not None:
