@@ -82,10 +82,11 @@ class QualityWindow:
         """The level the current window earns."""
         if self.count == 0:
             return Quality.UNACCEPTABLE
-        if self.miss_rate <= th.bad_miss_rate:
-            if self.miss_rate <= th.ok_miss_rate and self.latency_s <= th.ok_latency * period_s:
+        miss = self.miss_rate - 1e-9  # 1 - 98/100 is 0.020000000000000018 in floats
+        if miss <= th.bad_miss_rate:
+            if miss <= th.ok_miss_rate and self.latency_s <= th.ok_latency * period_s:
                 if (
-                    self.miss_rate <= th.perfect_miss_rate
+                    miss <= th.perfect_miss_rate
                     and self.latency_s <= th.perfect_latency * period_s
                     and self.jitter_s <= th.perfect_jitter * period_s
                 ):

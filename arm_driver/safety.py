@@ -167,7 +167,9 @@ def synchronized_move(
         ),
     )
     s[-1] = 1.0
-    return q0 + s[:, None] * d[None, :]
+    traj = q0 + s[:, None] * d[None, :]
+    traj[-1] = q1
+    return traj
 
 
 class StepGuard:
