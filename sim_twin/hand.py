@@ -64,6 +64,10 @@ class SoftHandTwin:
         self.link_names = {i: n for n, i in self.link_index.items()}
         self._half = half_joints(self.config)
         self.half_indices = [by_name[hj.urdf_name] for hj in self._half]
+        # Positions (in half-joint order) of each rolling joint's first half; its second half
+        # follows it directly.
+        self._leaders = np.array([i for i, hj in enumerate(self._half)
+                                  if hj.urdf_name.endswith("_a")], dtype=int)
         self._joint_by_name = by_name
 
     def _configure_dynamics(self) -> None:
@@ -112,12 +116,12 @@ class SoftHandTwin:
         """The 19 hand joint angles (rad): rolling joints as the sum of their halves."""
         return self.half_to_hand @ self.half_state()[0]
 
-    def max_half_gap(self) -> float:
+    def max_half_gap(self, q_half: np.ndarray | None = None) -> float:
         """Largest difference (rad) between the two halves of any rolling joint."""
-        q, _ = self.half_state()
-        gaps = [abs(q[i] - q[i + 1]) for i, hj in enumerate(self._half[:-1])
-                if hj.urdf_name.endswith("_a")]
-        return max(gaps) if gaps else 0.0
+        q = self.half_state()[0] if q_half is None else q_half
+        if not len(self._leaders):
+            return 0.0
+        return float(np.abs(q[self._leaders] - q[self._leaders + 1]).max())
 
     def closure_index(self, q: np.ndarray | None = None) -> float:
         """Eq. 4 of the paper: mean over flexion joints of final angle over maximum, percent."""

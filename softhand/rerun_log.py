@@ -1,0 +1,77 @@
+"""Rerun recordings (.rrd) of twin runs: link poses over time and joint angles as series.
+
+Recordings are written to a file (never streamed, never a viewer spawned); ``rerun FILE`` or
+``softhand view FILE`` opens them. Usage analytics stay off (``RERUN_ANALYTICS=false``).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("RERUN_ANALYTICS", "false")
+
+# Capsules in rerun run along their local z; hand links run along their +y.
+_Z_TO_Y = (-np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5))
+
+
+def new_recording(application: str, path: str | Path):
+    """A rerun recording stream saving to ``path``."""
+    import rerun as rr
+
+    rec = rr.RecordingStream(application)
+    rec.save(str(path))
+    return rec
+
+
+def log_hand_geometry(rec, hand, prefix: str = "world/hand") -> None:
+    """Static shapes of the hand's links, each under its own entity path."""
+    import rerun as rr
+
+    from sim_twin.hand_model import PALM_LINK, phalanx_names
+
+    palm = hand.palm
+    rec.log(f"{prefix}/{PALM_LINK}/shape", rr.Boxes3D(
+        centers=[palm.box_center_m], sizes=[palm.box_size_m], colors=[(180, 180, 190)]),
+        static=True)
+    for finger in hand.fingers:
+        segments = [(f"{finger.name}_knuckle", finger.knuckle)]
+        segments += list(zip(phalanx_names(finger), finger.phalanges, strict=True))
+        for link, seg in segments:
+            rec.log(f"{prefix}/{link}/shape", rr.Capsules3D(
+                lengths=[seg.length_m], radii=[seg.radius_m], quaternions=[_Z_TO_Y],
+                colors=[(230, 120, 60)]), static=True)
+
+
+def log_link_poses(rec, poses: dict[str, tuple[np.ndarray, np.ndarray]],
+                   prefix: str = "world/hand") -> None:
+    """World poses of links at the current time (virtual links are skipped)."""
+    import rerun as rr
+
+    for link, (pos, quat) in poses.items():
+        if link.endswith("_virtual"):
+            continue
+        rec.log(f"{prefix}/{link}", rr.Transform3D(translation=pos, quaternion=quat))
+
+
+def log_joint_angles(rec, names: Sequence[str], q_rad: Iterable[float]) -> None:
+    """Hand joint angles (rad) at the current time as scalar series."""
+    import rerun as rr
+
+    for name, value in zip(names, q_rad, strict=True):
+        rec.log(f"joints/{name}", rr.Scalars(float(value)))
+
+
+def write_closure_recording(path: str | Path, hand, trace) -> None:
+    """A closure's trace (``sim_twin.closure.ClosureTrace``) as an .rrd file."""
+    rec = new_recording("softhand_closure", path)
+    log_hand_geometry(rec, hand)
+    names = hand.joint_names
+    for t, q, poses in zip(trace.time_s, trace.q_rad, trace.link_poses, strict=True):
+        rec.set_time("sim_time", duration=t)
+        log_link_poses(rec, poses)
+        log_joint_angles(rec, names, q)
+    rec.flush()
