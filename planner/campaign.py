@@ -470,9 +470,14 @@ class TerminalProgress:
         if self.tty:
             from tqdm import tqdm
 
+            try:
+                width = os.get_terminal_size(self.stream.fileno()).columns
+            except (OSError, ValueError, AttributeError):
+                width = 0
             self._bar = tqdm(
                 total=total, initial=done, desc=f"{self.label} stage {stage}", unit="trial",
-                file=self.stream, dynamic_ncols=True, smoothing=0.1,
+                file=self.stream, dynamic_ncols=width > 0, ncols=None if width > 0 else 100,
+                smoothing=0.1,
             )
             self._bar.set_postfix_str(f"stable {stable}")
         else:

@@ -299,3 +299,43 @@ def test_foreign_database_is_refused_with_exit_2(tmp_path, capsys):
     conn.close()
     assert main(["report", "--db", str(db)]) == 2
     assert "another application" in capsys.readouterr().err
+
+
+def test_progress_is_a_bar_on_a_terminal(tmp_path, tiny, fake_env):
+    import fcntl
+    import pty
+    import select
+    import struct
+    import termios
+
+    leader, follower = pty.openpty()
+    fcntl.ioctl(follower, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
+    proc = subprocess.Popen(
+        [str(SOFTHAND), "plan", "cup", "--campaign", str(tiny), "--workers", "0",
+         "--db", str(tmp_path / "g.sqlite")],
+        env=fake_env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=follower,
+    )
+    os.close(follower)
+    seen = b""
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline:
+            ready, _, _ = select.select([leader], [], [], 0.2)
+            if ready:
+                try:
+                    chunk = os.read(leader, 65536)
+                except OSError:  # the terminal closed: the command ended
+                    break
+                if not chunk:
+                    break
+                seen += chunk
+            elif proc.poll() is not None:
+                break
+    finally:
+        os.close(leader)
+        proc.wait(timeout=30)
+    assert proc.returncode == 0
+    text = seen.decode(errors="replace")
+    assert "\r" in text  # redrawn in place
+    assert "trial/s" in text and "stable" in text and "plan cup stage 2" in text
+    assert "<" in text  # tqdm's elapsed<remaining time
