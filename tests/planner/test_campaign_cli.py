@@ -339,3 +339,15 @@ def test_progress_is_a_bar_on_a_terminal(tmp_path, tiny, fake_env):
     assert "\r" in text  # redrawn in place
     assert "trial/s" in text and "stable" in text and "plan cup stage 2" in text
     assert "<" in text  # tqdm's elapsed<remaining time
+
+
+def test_sphere_baseline_runs_its_grid_once_with_no_clouds(tmp_path, tiny, fake_env, capsys):
+    db = tmp_path / "g.sqlite"
+    args = ["plan", "cup", "--campaign", str(tiny), "--workers", "0", "--db", str(db), "--json"]
+    sphere = run_json(capsys, *args, "--strategy", "sphere")
+    (camp,) = sphere["campaigns"]
+    # the default sphere grid: 10 azimuths x 5 elevations, 4 rolls each in the tiny campaign
+    assert sphere["summary"]["trials_total"] == 10 * 5 * 4 == camp["counts"]["stage1_attempts"]
+    assert camp["strategy"] == "sphere" and camp["table_I"]["clouds"] == 0
+    paper = run_json(capsys, *args, "--strategy", "paper")["campaigns"][0]
+    assert paper["strategy"] == "surface" and paper["campaign_id"] != camp["campaign_id"]
