@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from planner.objects.errors import (
     AbsurdSizeError,
@@ -165,7 +167,8 @@ def repair_solid(mesh: trimesh.Trimesh, source: str | Path) -> list[str]:
     mesh.merge_vertices(merge_tex=True, merge_norm=True)
     if len(mesh.vertices) < n_vertices:
         repairs.append(f"merged {n_vertices - len(mesh.vertices)} coincident vertices")
-    degenerate = ~mesh.nondegenerate_faces(height=1e-12)
+    with np.errstate(invalid="ignore", divide="ignore"):  # zero-area faces have no normal
+        degenerate = ~mesh.nondegenerate_faces(height=1e-12)
     if degenerate.any():
         mesh.update_faces(~degenerate)
         repairs.append(f"removed {int(degenerate.sum())} degenerate faces")
@@ -177,9 +180,12 @@ def repair_solid(mesh: trimesh.Trimesh, source: str | Path) -> list[str]:
     mesh.remove_unreferenced_vertices()
     if len(mesh.faces) == 0:
         raise ZeroVolumeError(source, "encloses no volume: every face is degenerate")
-    before = mesh.faces.copy()
-    trimesh.repair.fix_winding(mesh)
-    flipped = int(np.any(mesh.faces != before, axis=1).sum())
+    crowded = _edges_with_many_faces(mesh)
+    if crowded:
+        raise NotWatertightError(
+            source, f"not repairable: {crowded} edges shared by more than two faces", crowded
+        )
+    flipped = _fix_winding(mesh)
     if flipped:
         repairs.append(f"flipped {flipped} faces to a consistent winding")
     holes = _fill_holes(mesh, source)
@@ -199,6 +205,54 @@ def repair_solid(mesh: trimesh.Trimesh, source: str | Path) -> list[str]:
             source, f"encloses no volume ({volume:.3g} m^3, at least {MIN_VOLUME_M3:g} needed)"
         )
     return repairs
+
+
+def _edges_with_many_faces(mesh: trimesh.Trimesh) -> int:
+    key = np.sort(mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    _, counts = np.unique(key, axis=0, return_counts=True)
+    return int((counts > 2).sum())
+
+
+def _fix_winding(mesh: trimesh.Trimesh) -> int:
+    """Make neighbouring faces wind alike (breadth first from one face per body).
+
+    Returns the number of faces flipped. Which of the two orientations a body ends up with is
+    settled later by ``_outward_bodies``.
+    """
+    pairs = mesh.face_adjacency
+    if len(pairs) == 0:
+        return 0
+    shared = mesh.face_adjacency_edges
+    faces = mesh.faces
+
+    def forward(face_ids: np.ndarray) -> np.ndarray:
+        # Does the face traverse its shared edge (u -> v)?
+        f = faces[face_ids]
+        u, v = shared[:, :1], shared[:, 1:]
+        return np.any((f == u) & (np.roll(f, -1, axis=1) == v), axis=1)
+
+    disagree = forward(pairs[:, 0]) == forward(pairs[:, 1])  # same direction: one must flip
+    n = len(faces)
+    graph = coo_matrix((disagree.astype(np.int8) + 1, (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    graph = (graph + graph.T).tocsr()
+    n_bodies, labels = connected_components(graph, directed=False)
+    flip = np.zeros(n, dtype=bool)
+    for body in range(n_bodies):
+        root = int(np.flatnonzero(labels == body)[0])
+        order, parent = breadth_first_order(graph, root, directed=False)
+        children = order[1:]
+        parents = parent[children]
+        turn = (np.asarray(graph[parents, children]).ravel() == 2).tolist()
+        for child, par, t in zip(children.tolist(), parents.tolist(), turn, strict=True):
+            flip[child] = flip[par] ^ t
+        members = labels == body
+        if 2 * flip[members].sum() > members.sum():  # keep the majority's orientation
+            flip[members] = ~flip[members]
+    if flip.any():
+        fixed = faces.copy()
+        fixed[flip] = fixed[flip][:, ::-1]
+        mesh.faces = fixed
+    return int(flip.sum())
 
 
 def _open_edge_count(mesh: trimesh.Trimesh) -> int:
