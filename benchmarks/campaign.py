@@ -1,0 +1,147 @@
+"""Stage 1 of a campaign (the cup, the paper's 50 points x 8 rolls by default) with 1 and 2
+workers: attempts per second, scaling, memory per worker, and where the time goes.
+
+Run on a quiet machine; it prints figures, it does not pass or fail:
+
+    .venv/bin/python benchmarks/campaign.py
+    .venv/bin/python benchmarks/campaign.py --limit 80 --workers 1,2 --profile-trials 8
+
+Target (issue 4): 400 attempts in at most 80 s with 2 workers (5 attempts/s), scaling of at
+least 1.8x from 1 to 2 workers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import dataclasses
+import io
+import pstats
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from planner.campaign import (
+    InlineExecutor,
+    LocalPoolExecutor,
+    engine_versions,
+    run_campaign,
+)
+from planner.campaign_setup import prepare_campaign
+from planner.grasp_db import GraspDB
+
+
+class MemorySampler(threading.Thread):
+    """Peak resident memory of each child process (the workers), sampled every 0.2 s."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.peak_rss: dict[int, int] = {}
+        self._halt = threading.Event()
+
+    def run(self) -> None:
+        import psutil
+
+        me = psutil.Process()
+        while not self._halt.is_set():
+            for child in me.children(recursive=True):
+                try:
+                    rss = child.memory_info().rss
+                except psutil.Error:
+                    continue
+                self.peak_rss[child.pid] = max(rss, self.peak_rss.get(child.pid, 0))
+            self._halt.wait(0.2)
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join(timeout=5)
+
+
+def stage1_only(inputs, limit: int | None):
+    geometry = dataclasses.replace(inputs.geometry, cloud_members=None)
+    if limit is not None:  # whole points first, so the rolls of a point stay together
+        n_rolls = max(1, len(geometry.poses(geometry.stage1_points[0])))
+        geometry = dataclasses.replace(
+            geometry, stage1_points=geometry.stage1_points[: max(1, limit // n_rolls)]
+        )
+    return geometry
+
+
+def run_once(inputs, geometry, executor) -> tuple[float, int, int]:
+    with tempfile.TemporaryDirectory() as tmp, GraspDB(Path(tmp) / "bench.sqlite") as db:
+        row, _ = db.open_campaign(
+            inputs.object_record, inputs.hand_record, name=inputs.name,
+            strategy=inputs.strategy, seed=inputs.seed, params=inputs.params,
+            versions=engine_versions(),
+        )
+        t0 = time.perf_counter()
+        summary = run_campaign(db, row.id, geometry, inputs.spec, executor)
+        elapsed = time.perf_counter() - t0
+        verdicts = [t.verdict for t in db.trials(row.id)]
+    return elapsed, summary.trials_total, verdicts.count("stable")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--object", default="cup")
+    parser.add_argument("--campaign", default="paper")
+    parser.add_argument("--workers", default="1,2", help="comma-separated worker counts")
+    parser.add_argument("--limit", type=int, default=None, help="first N stage-1 attempts only")
+    parser.add_argument("--profile-trials", type=int, default=8,
+                        help="trials profiled in this process (0: no profile)")
+    args = parser.parse_args()
+
+    inputs = prepare_campaign(args.object, campaign_ref=args.campaign)
+    geometry = stage1_only(inputs, args.limit)
+    n_attempts = sum(len(geometry.poses(p)) for p in geometry.stage1_points)
+    print(f"object {inputs.object_record.name}, campaign {inputs.name}, seed {inputs.seed}: "
+          f"{n_attempts} stage-1 attempts; trial factory {inputs.spec.factory}")
+    versions = engine_versions()
+    print("versions: " + ", ".join(f"{k} {v}" for k, v in sorted(versions.items())))
+
+    rates: dict[int, float] = {}
+    for workers in [int(w) for w in args.workers.split(",") if w.strip()]:
+        sampler = MemorySampler()
+        sampler.start()
+        executor = LocalPoolExecutor(workers)
+        try:
+            elapsed, total, stable = run_once(inputs, geometry, executor)
+        finally:
+            executor.close()
+            sampler.stop()
+        rates[workers] = total / elapsed
+        peaks = sorted(sampler.peak_rss.values(), reverse=True)[:workers]
+        memory = ", ".join(f"{p / 2**20:.0f}" for p in peaks) or "n/a"
+        print(f"workers {workers}: {total} attempts in {elapsed:.1f} s = "
+              f"{rates[workers]:.2f} attempts/s ({stable} stable); "
+              f"peak RSS per worker (MiB): {memory}")
+    if 1 in rates and len(rates) > 1:
+        for workers, rate in sorted(rates.items()):
+            if workers > 1:
+                print(f"scaling 1 -> {workers} workers: {rate / rates[1]:.2f}x")
+    if 2 in rates:
+        print(f"time for 400 attempts at the 2-worker rate: {400 / rates[2]:.0f} s "
+              f"(target 80 s)")
+
+    if args.profile_trials > 0:
+        profiled = dataclasses.replace(geometry, stage1_points=geometry.stage1_points[
+            : max(1, args.profile_trials // max(1, len(geometry.poses(geometry.stage1_points[0]))))
+        ])
+        profiler = cProfile.Profile()
+        profiler.enable()
+        elapsed, total, _ = run_once(inputs, profiled, InlineExecutor())
+        profiler.disable()
+        InlineExecutor().close()
+        out = io.StringIO()
+        stats = pstats.Stats(profiler, stream=out)
+        stats.sort_stats("tottime").print_stats(18)
+        print(f"\nprofile of {total} trials in one process ({elapsed:.1f} s, runner set-up "
+              f"included), by own time:")
+        print("\n".join(out.getvalue().splitlines()[4:]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
