@@ -159,6 +159,7 @@ class CellConfig(StrictModel):
     home_q_rad: Annotated[list[Real], Field(min_length=1)]  # start configuration by default
     table: TableConfig
     objects: dict[str, ObjectPlacement] = Field(default_factory=dict)
+    hand: str | None = "softhand"  # hand config (configs/hand/); None: the mount's box envelope
     hand_mount: HandMount
     motion: MotionSettings = Field(default_factory=MotionSettings)
 

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Annotated
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from softhand.config.loading import StrictModel, config_path, load_model
 
@@ -117,6 +117,12 @@ class Contact(StrictModel):
     restitution: NonNegative
 
 
+def _joint_count(info: ValidationInfo) -> int | None:
+    """Joints of the fingers validated so far (None when the fingers themselves failed)."""
+    fingers = info.data.get("fingers")
+    return None if fingers is None else sum(1 + len(f.phalanges) for f in fingers)
+
+
 class HandConfig(StrictModel):
     name: str
     palm: Palm
@@ -129,16 +135,24 @@ class HandConfig(StrictModel):
     closing_profile: TorqueProfile
     contact: Contact
 
+    @field_validator("synergy")
+    @classmethod
+    def _one_ratio_per_joint(cls, synergy: Synergy, info: ValidationInfo) -> Synergy:
+        n = _joint_count(info)
+        if n is not None and len(synergy.R) != n:
+            raise ValueError(f"R has {len(synergy.R)} ratios, the hand has {n} joints")
+        return synergy
+
+    @field_validator("stiffness_Nm_per_rad")
+    @classmethod
+    def _one_stiffness_per_joint(cls, K: list[float], info: ValidationInfo) -> list[float]:
+        n = _joint_count(info)
+        if n is not None and len(K) != n:
+            raise ValueError(f"{len(K)} values, the hand has {n} joints")
+        return K
+
     @model_validator(mode="after")
     def _counts(self) -> HandConfig:
-        n = len(self.joint_names)
-        if len(self.synergy.R) != n:
-            raise ValueError(f"synergy.R has {len(self.synergy.R)} ratios, the hand has {n} joints")
-        if len(self.stiffness_Nm_per_rad) != n:
-            raise ValueError(
-                f"stiffness_Nm_per_rad has {len(self.stiffness_Nm_per_rad)} values, "
-                f"the hand has {n} joints"
-            )
         names = [f.name for f in self.fingers]
         if len(set(names)) != len(names):
             raise ValueError(f"finger names are not unique: {names}")

@@ -77,7 +77,7 @@ def validate(model: type[M], data: Any, source: str | Path) -> M:
         return model.model_validate(data)
     except ValidationError as exc:
         first = exc.errors()[0]
-        reason = first["msg"]
+        reason = first["msg"].removeprefix("Value error, ")
         if first["type"] == "extra_forbidden":
             reason = "unknown key (misspelt?)"
         elif first["type"] == "missing":

@@ -1,0 +1,116 @@
+"""The twin's free closure against the analytic steady state and the paper's behaviour."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from sim_twin.closure import free_closure
+from sim_twin.hand import SoftHandTwin
+from sim_twin.world import close_world, new_world
+from softhand.cli import main
+from softhand.config.hand import load_hand
+
+
+@pytest.fixture(scope="module")
+def hand():
+    return load_hand()
+
+
+def analytic_steady_state(hand, eta: float) -> np.ndarray:
+    """clamp(R_i eta / K_i, limits): the equilibrium of tau = R eta - K q without gravity."""
+    R = np.array(hand.synergy.R)
+    K = np.array(hand.stiffness_Nm_per_rad)
+    limits = hand.joint_limits_rad
+    return np.clip(R * eta / K, limits[:, 0], limits[:, 1])
+
+
+@pytest.mark.parametrize("eta", [0.3, 0.6, 0.9])
+def test_constant_eta_without_gravity_reaches_the_analytic_steady_state(hand, eta):
+    result = free_closure(hand, duration_s=3.0, eta_Nm=eta, gravity=False)
+    expected = analytic_steady_state(hand, eta)
+    final = np.array([result.final_q[n] for n in hand.joint_names])
+    assert np.abs(final - expected).max() < 0.01
+    if eta == 0.9:  # R eta / K beyond the range for the flexion joints: they sit at the limit
+        at_limit = expected >= hand.joint_limits_rad[:, 1] - 1e-12
+        assert at_limit.sum() >= 12
+
+
+def test_free_closure_with_the_default_profile(hand):
+    result = free_closure(hand, duration_s=5.0)
+    assert result.max_half_gap_rad <= 0.02
+    assert result.settle_time_s is not None and result.settle_time_s <= 3.0
+    # The halves' sum is the joint angle: the flexions closed well past half their range.
+    assert 50.0 < result.closure_index < 100.0
+    assert result.total_mass_kg == pytest.approx(0.48, abs=0.01)
+
+
+def test_ten_second_closure_stays_finite_and_slow(hand):
+    result = free_closure(hand, duration_s=10.0, eta_Nm=hand.max_eta_Nm)
+    assert all(math.isfinite(v) for v in result.final_q.values())
+    assert result.max_joint_speed_rad_s < 60.0  # no blow-up (PyBullet clamps at 100)
+
+
+def test_same_inputs_give_bit_identical_results(hand):
+    a = free_closure(hand, duration_s=1.5)
+    b = free_closure(hand, duration_s=1.5)
+    assert a.final_q == b.final_q
+
+
+def test_loaded_masses_are_the_configured_realistic_ones(hand):
+    client = new_world(0.001)
+    try:
+        twin = SoftHandTwin(client, hand, fixed=False)  # a fixed base reports no mass
+        masses = [p.getDynamicsInfo(twin.body, i, physicsClientId=client)[0]
+                  for i in twin.link_index.values()]
+        assert sum(masses) == pytest.approx(hand.total_mass_kg, rel=1e-9)
+        assert max(masses[1:]) < 0.011  # finger links weigh grams, not tens of grams
+        assert len(twin.half_indices) == 5 + 2 * 14
+    finally:
+        close_world(client)
+
+
+def test_closing_on_a_rigid_box_is_stable_and_the_box_stops_the_fingers(hand):
+    """Fingers close onto a fixed box above the palm: no NaN, no blow-up, fingers blocked."""
+    client = new_world(0.001)
+    try:
+        twin = SoftHandTwin(client, hand)
+        box = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.05, 0.02, 0.015],
+                                     physicsClientId=client)
+        p.createMultiBody(0, box, basePosition=[0.0, 0.075, 0.035], physicsClientId=client)
+        peak = 0.0
+        for k in range(10_000):
+            twin.apply_synergy(hand.closing_profile.eta_at(k * 0.001))
+            p.stepSimulation(physicsClientId=client)
+            if k % 10 == 0:
+                peak = max(peak, float(np.abs(twin.half_state()[1]).max()))
+        q = twin.joint_angles()
+        assert np.all(np.isfinite(q))
+        assert peak < 60.0
+        free = analytic_steady_state(hand, hand.closing_profile.eta_Nm[-1])
+        index_j1 = hand.joint_names.index("index_j1")
+        assert q[index_j1] < free[index_j1] - 0.2  # the box holds the finger back
+        contacts = p.getContactPoints(bodyA=twin.body, physicsClientId=client)
+        assert contacts
+        assert min(c[8] for c in contacts) > -0.003  # penetration under 3 mm
+    finally:
+        close_world(client)
+
+
+def test_cli_json_reports_what_the_issue_names(tmp_path, capsys):
+    rrd = tmp_path / "closure.rrd"
+    code = main(["sim", "closure", "--eta", "0.4", "--no-gravity", "--duration", "1.5",
+                 "--json", "--rrd", str(rrd)])
+    assert code == 0
+    data = json.loads(capsys.readouterr().out)
+    for key in ("eta_Nm", "R", "K", "limits", "final_q", "max_half_gap_rad", "closure_index",
+                "settle_time_s", "total_mass_kg", "time_step_s"):
+        assert key in data
+    assert data["eta_Nm"] == 0.4
+    assert len(data["final_q"]) == 19 and data["limits"]["index_j1"] == [0.0, 1.57]
+    assert rrd.stat().st_size > 10_000
+    assert rrd.read_bytes()[:4] == b"RRF2"

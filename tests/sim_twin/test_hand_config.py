@@ -1,0 +1,79 @@
+"""The hand file is validated at load: each kind of mistake names the file and the field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from softhand.cli import main
+from softhand.config import ConfigError
+from softhand.config.hand import hand_config_path, load_hand
+
+
+@pytest.fixture()
+def hand_data() -> dict:
+    return yaml.safe_load(hand_config_path().read_text())
+
+
+def write(tmp_path: Path, data: dict) -> Path:
+    path = tmp_path / "hand.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_default_hand_has_the_papers_19_joints_and_realistic_mass():
+    hand = load_hand()
+    assert len(hand.joint_names) == 19
+    assert sum(name.endswith("_abd") for name in hand.joint_names) == 5
+    assert int(hand.is_flexion.sum()) == 14
+    assert hand.total_mass_kg == pytest.approx(0.48, abs=0.01)
+
+
+def _break(data: dict, how: str) -> tuple[dict, str]:
+    if how == "missing":
+        del data["palm"]["mass_kg"]
+        return data, "palm.mass_kg"
+    if how == "misspelt":
+        data["fingers"][1]["knukle"] = data["fingers"][1].pop("knuckle")
+        return data, "fingers[1]"
+    if how == "ratio_count":
+        data["synergy"]["R"] = data["synergy"]["R"][:18]
+        return data, "synergy"
+    if how == "negative_stiffness":
+        data["stiffness_Nm_per_rad"][4] = -0.5
+        return data, "stiffness_Nm_per_rad[4]"
+    if how == "limits_swapped":
+        data["fingers"][2]["abduction_limits"] = {"lower_rad": 0.5, "upper_rad": -0.5}
+        return data, "fingers[2].abduction_limits"
+    if how == "not_numeric":
+        data["palm"]["mass_kg"] = "heavy"
+        return data, "palm.mass_kg"
+    raise AssertionError(how)
+
+
+@pytest.mark.parametrize("how", ["missing", "misspelt", "ratio_count", "negative_stiffness",
+                                 "limits_swapped", "not_numeric"])
+def test_bad_hand_file_fails_at_load_naming_file_and_field(tmp_path, hand_data, how, capsys):
+    data, field = _break(hand_data, how)
+    path = write(tmp_path, data)
+    with pytest.raises(ConfigError) as err:
+        load_hand(path)
+    assert err.value.source == str(path)
+    assert err.value.field.startswith(field.split("[")[0])
+    assert field in str(err.value) or field.split(".")[0] in str(err.value)
+    # The command line refuses it with exit code 2 and one line, before any simulation.
+    assert main(["sim", "closure", "--hand", str(path), "--duration", "0.01"]) == 2
+    message = capsys.readouterr().err.strip()
+    assert len(message.splitlines()) == 1
+    assert str(path) in message
+
+
+def test_unreadable_and_non_yaml_files_are_clear_errors(tmp_path):
+    with pytest.raises(ConfigError, match="file not found"):
+        load_hand(tmp_path / "absent.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("palm: [1, 2\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_hand(bad)
