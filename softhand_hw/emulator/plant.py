@@ -61,7 +61,7 @@ class PositionLoop:
     """
 
     def __init__(self, kp_mA_per_tick: float = 2.0, ki_mA_per_tick_s: float = 4.0,
-                 kd_mA_s_per_tick: float = 0.02) -> None:
+                 kd_mA_s_per_tick: float = 0.05) -> None:
         self.kp = kp_mA_per_tick
         self.ki = ki_mA_per_tick_s
         self.kd = kd_mA_s_per_tick
@@ -82,9 +82,9 @@ class PositionLoop:
 class MotorTendonPlant(Plant):
     """A geared motor winding the tendon against the hand's elastic bands.
 
-    Torques are at the gearbox output. Defaults give a free closure of about a second under
-    the 1.5 A limit and about 500 mA to hold the hand closed; ``contact_ticks`` adds a stiff
-    object that stops the fingers there (a grasp).
+    Torques are at the gearbox output. Defaults give a free closure of under a second (the
+    motor's speed caps at 20 rad/s) and about 500 mA to hold the hand closed;
+    ``contact_ticks`` adds a stiff object that stops the fingers there (a grasp).
     """
 
     def __init__(
@@ -92,7 +92,8 @@ class MotorTendonPlant(Plant):
         *,
         torque_constant_Nm_per_A: float = 1.0,
         inertia_kg_m2: float = 5e-4,
-        damping_Nm_s_per_rad: float = 0.1,
+        damping_Nm_s_per_rad: float = 0.02,
+        max_speed_rad_s: float = 20.0,
         band_stiffness_Nm_per_rad: float = 0.03,
         band_preload_Nm: float = 0.05,
         travel_ticks: float = 22000.0,
@@ -103,6 +104,7 @@ class MotorTendonPlant(Plant):
         self.kt = torque_constant_Nm_per_A
         self.inertia = inertia_kg_m2
         self.damping = damping_Nm_s_per_rad
+        self.max_speed = max_speed_rad_s
         self.k_band = band_stiffness_Nm_per_rad
         self.preload = band_preload_Nm
         self.travel_rad = travel_ticks / TICKS_PER_RAD
@@ -147,6 +149,8 @@ class MotorTendonPlant(Plant):
         if self._theta <= 0.0 and torque < 0.0:
             torque = 0.0  # resting on the open stop
         self._omega += dt * torque / self.inertia
+        # the motor's no-load speed (back-EMF) caps how fast the tendon winds
+        self._omega = max(-self.max_speed, min(self.max_speed, self._omega))
         self._theta += dt * self._omega
         if self._theta < 0.0:
             self._theta, self._omega = 0.0, 0.0
