@@ -67,7 +67,10 @@ class WorkerMismatchError(CampaignError):
         self.worker = worker
         self.differences = differences
         text = ", ".join(f"{k} {a} here vs {b} there" for k, (a, b) in sorted(differences.items()))
-        super().__init__(f"worker {worker} runs other versions than this campaign: {text}")
+        super().__init__(
+            f"worker {worker} runs other versions than this campaign recorded ({text}): its "
+            f"results would mix; use the recorded versions, or another --db for a new campaign"
+        )
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.worker, self.differences))
@@ -157,7 +160,7 @@ def stage2_tasks(geometry: CampaignGeometry, centers: Iterable[int]) -> list[Tri
 
 # -- the worker side --------------------------------------------------------------------------
 
-_RUNNERS: dict[str, tuple[TrialSpec, Any]] = {}  # at most one entry: this process's runner
+_RUNNERS: dict[int, tuple[TrialSpec, Any]] = {}  # thread id -> (spec, runner): one each
 _VERSIONS: dict[str, str] = {}
 
 
@@ -200,14 +203,21 @@ atexit.register(_close_runners)
 
 
 def run_task(spec: TrialSpec, task: TrialTask) -> TaskResult:
-    """Run one task in this process, reusing the process's runner for the campaign."""
-    cached = _RUNNERS.get(spec.identity)
+    """Run one task, reusing this thread's runner (one PyBullet connection) for the campaign.
+
+    A runner is never shared between threads (a Dask worker may run several).
+    """
+    thread = threading.get_ident()
+    cached = _RUNNERS.get(thread)
     if cached is not None and cached[0] == spec:
         runner = cached[1]
     else:
-        _close_runners()  # one PyBullet per process: drop another campaign's runner
+        if cached is not None:  # another campaign's runner: one connection per thread
+            _RUNNERS.pop(thread, None)
+            with contextlib.suppress(Exception):
+                cached[1].close()
         runner = resolve_callable(spec.factory)(spec)
-        _RUNNERS[spec.identity] = (spec, runner)
+        _RUNNERS[thread] = (spec, runner)
     try:
         outcome = runner.run(np.array(task.T_O_P, dtype=float))
     except Exception as exc:

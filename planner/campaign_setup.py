@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.campaign import CampaignGeometry, TrialSpec
+from planner.campaign import CampaignGeometry, TrialSpec, engine_versions
 from planner.grasp_db import HandModelRecord, ObjectRecord, campaign_identity
 from softhand.errors import InputError
 
@@ -144,7 +144,7 @@ def prepare_campaign(
     record = object_record(obj)
     params = campaign_params(config)
     identity = campaign_identity(record, hand.sha256, params, int(config.seed),
-                                 str(config.strategy))
+                                 str(config.strategy), engine_versions())
     factory = os.environ.get(TRIAL_FACTORY_ENV) or DEFAULT_FACTORY
     if ":" not in factory:
         raise InputError(f"{TRIAL_FACTORY_ENV}={factory!r}: expected 'module:callable'")

@@ -7,7 +7,8 @@ Identity rules (never mix results of a changed model):
 - an object row is its name, mesh hash, mass, friction and scale;
 - a hand-model row is the SHA-256 of its YAML, with the YAML text kept;
 - a campaign row is keyed by the hash of (object identity, hand hash, campaign parameters,
-  seed, strategy): change any of them and the results go into a new campaign.
+  seed, strategy, PyBullet version): change any of them and the results go into a new
+  campaign.
 - a trial row is UNIQUE per (campaign, task key), so a resumed campaign cannot duplicate one.
 
 The schema version lives in ``PRAGMA user_version``. Older versions are migrated step by step
@@ -212,11 +213,21 @@ def canonical_json(value: Any) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
+IDENTITY_VERSIONS = ("pybullet",)
+"""Engine versions that are part of a campaign's identity: a new physics engine, a new campaign."""
+
+
 def campaign_identity(
-    obj: ObjectRecord, hand_sha256: str, params: dict[str, Any], seed: int, strategy: str
+    obj: ObjectRecord,
+    hand_sha256: str,
+    params: dict[str, Any],
+    seed: int,
+    strategy: str,
+    versions: dict[str, str],
 ) -> str:
     """SHA-256 naming a campaign: same inputs, same campaign; any change, a new one."""
     identity = {
+        "engine": {k: versions.get(k, "absent") for k in IDENTITY_VERSIONS},
         "object": {
             "name": obj.name,
             "mesh_sha256": obj.mesh_sha256,
@@ -401,7 +412,7 @@ class GraspDB:
         versions: dict[str, str],
     ) -> tuple[CampaignRow, bool]:
         """The campaign with this identity, created when new; returns (row, created)."""
-        identity = campaign_identity(obj, hand.sha256, params, seed, strategy)
+        identity = campaign_identity(obj, hand.sha256, params, seed, strategy, versions)
         existing = self.campaign_by_identity(identity)
         if existing is not None:
             return existing, False

@@ -23,11 +23,12 @@ HAND = HandModelRecord("softhand", "2" * 64, "name: softhand\n")
 EYE = [[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0.1], [0, 0, 0, 1.0]]
 
 
-def campaign(db: GraspDB, obj=CUP, hand=HAND, seed=1, strategy="paper", params=None):
+def campaign(db: GraspDB, obj=CUP, hand=HAND, seed=1, strategy="paper", params=None,
+             pybullet="3.2.6"):
     return db.open_campaign(
         obj, hand, name="quick", strategy=strategy, seed=seed,
         params=params if params is not None else {"n_points": 5, "n_rolls": 8},
-        versions={"pybullet": "3.2.6"},
+        versions={"pybullet": pybullet, "numpy": "2.0"},
     )
 
 
@@ -61,11 +62,12 @@ def test_same_inputs_same_campaign_any_change_a_new_one(tmp_path):
             campaign(db, seed=2)[0],
             campaign(db, strategy="sphere")[0],
             campaign(db, params={"n_points": 6, "n_rolls": 8})[0],
+            campaign(db, pybullet="3.2.7")[0],
         ]
-        assert len({c.id for c in changed} | {first.id}) == 7
-        assert len(db.campaigns("cup")) == 7
+        assert len({c.id for c in changed} | {first.id}) == 8
+        assert len(db.campaigns("cup")) == 8
         assert db.campaigns("pot") == []
-        assert first.versions == {"pybullet": "3.2.6"}
+        assert first.versions == {"pybullet": "3.2.6", "numpy": "2.0"}
 
 
 def test_a_task_key_is_stored_once_and_reads_back_whole(tmp_path):
