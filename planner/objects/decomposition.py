@@ -26,7 +26,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from planner.objects.errors import DecompositionError
 
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
 """Bumped when the cached file layout or the measurement changes."""
 
 CONVEX_RATIO = 0.999
@@ -142,13 +142,14 @@ def _hull_meshes(parts: tuple[np.ndarray, ...] | list[np.ndarray]) -> list[trime
 
 def _inside_any(points: np.ndarray, hulls: list[trimesh.Trimesh], skip: np.ndarray | None,
                 margin_m: float) -> np.ndarray:
-    """Which points lie deeper than ``margin_m`` inside a hull (other than ``skip``, per point)."""
+    """Which points lie inside a hull or within ``margin_m`` of its inside (other than the
+    point's own hull ``skip``): a point on a face two parts share counts as inside."""
     inside = np.zeros(len(points), dtype=bool)
     for i, hull in enumerate(hulls):
         normals = hull.face_normals
         offsets = np.einsum("ij,ij->i", normals, hull.triangles[:, 0])
         depth = offsets[None, :] - points @ normals.T  # > 0 inside each face plane
-        here = depth.min(axis=1) > margin_m
+        here = depth.min(axis=1) >= -margin_m
         if skip is not None:
             here &= skip != i
         inside |= here
@@ -159,15 +160,15 @@ def measure_deviation(mesh: trimesh.Trimesh, parts: tuple[np.ndarray, ...] | lis
                       samples: int, seed: int = 0) -> tuple[float, float]:
     """Sampled (outside, uncovered) deviation of the union of convex parts from the mesh, metres.
 
-    Points of a part's surface that lie inside another part are not on the collision surface
-    and are left out of the outside measure.
+    Points of a part's surface that lie inside or on another part (CoACD cuts along planes, so
+    neighbouring parts share faces) are not on the collision surface and are left out.
     """
     rng = np.random.default_rng(seed)
     hulls = _hull_meshes(parts)
     collision = trimesh.util.concatenate(hulls)
     owner = np.repeat(np.arange(len(hulls)), [len(h.faces) for h in hulls])
     points, face = trimesh.sample.sample_surface(collision, samples, seed=rng)
-    surface = ~_inside_any(points, hulls, owner[face], margin_m=1e-6)
+    surface = ~_inside_any(points, hulls, owner[face], margin_m=1e-7)
     _, outside, _ = trimesh.proximity.closest_point(mesh, points[surface])
     visual, _ = trimesh.sample.sample_surface(mesh, samples, seed=rng)
     _, uncovered, _ = trimesh.proximity.closest_point(collision, visual)
