@@ -82,6 +82,7 @@ class ClientSettings:
     latency_samples: int = 1 << 17  # answer latencies kept (ring) for the statistics
     freeze_gc: bool = True  # gc.freeze() when the loop starts: older objects are never scanned
     disable_gc: bool = False  # gc.disable() while the loop runs (process-wide: opt in)
+    first_sequence: int = 0  # sendSeqCount before the first answer
 
 
 @dataclass(frozen=True)
@@ -198,7 +199,7 @@ class Arm:
         self._step = np.zeros(n)
         self._ref = np.zeros(n)
         self._have_last = False
-        self._seq = 0
+        self._seq = self.settings.first_sequence & 0xFFFF
         self._last_seq = -1
         self.period_s = 0.0
         self._guard: StepGuard | None = None

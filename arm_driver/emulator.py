@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import select
 import socket
+import struct
 import threading
 import time
 from dataclasses import dataclass, field
@@ -43,6 +44,10 @@ from arm_driver.wire import CommandPacket, MeasurementPacket, next_sequence
 from softhand.config.arm import ArmConfig, load_arm
 
 AMBIENT_TEMPERATURE_C = 25.0
+# Linux's SO_TIMESTAMPNS (asm-generic value; Python does not export it): the kernel stamps each
+# datagram on arrival, so answer latency does not include this process's own wake-up delay.
+_SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+_TIMESPEC = struct.Struct("@qq")
 
 
 @dataclass(frozen=True)
@@ -60,6 +65,7 @@ class EmulatorSettings:
     thresholds: QualityThresholds = field(default_factory=QualityThresholds)
     initial_position_rad: tuple[float, ...] | None = None  # default: all zeros (clipped)
     trace_capacity: int = 0  # cycles of applied commands kept for inspection (tests)
+    first_sequence: int = 0  # sendSeqCount before the first packet (counters may start anywhere)
 
     def __post_init__(self) -> None:
         if not 0.001 <= self.period_s <= 0.1 + 1e-12:
@@ -153,6 +159,11 @@ class ControllerEmulator:
             self.sock.close()
             raise ArmInputError(f"cannot bind {bind[0]}:{bind[1]}: {exc.strerror}") from None
         self.sock.setblocking(False)
+        try:
+            self.sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+            self._kernel_stamps = True
+        except OSError:
+            self._kernel_stamps = False
         self.address: tuple[str, int] = self.sock.getsockname()
 
         self.msr = MeasurementPacket()
@@ -160,6 +171,7 @@ class ControllerEmulator:
         self.window = QualityWindow(s.window)
         self.trace = CommandTrace(s.trace_capacity, n) if s.trace_capacity else None
         self.transitions: list[Transition] = []
+        self.krl_log: list[tuple[int, KrlState, FallbackReason]] = []  # (cycle, state, reason)
 
         period = s.period_s
         self._max_step = self.limits.velocity_rad_s * period + STEP_TOLERANCE_RAD
@@ -182,7 +194,7 @@ class ControllerEmulator:
         self.krl_state = KrlState.IDLE
         self.reason = FallbackReason.NONE
         self.cycle = 0
-        self._seq = 0
+        self._seq = s.first_sequence & 0xFFFF
         self._refl = 0
         self._open_time = 0.0
         self._good_cycles = 0
@@ -286,7 +298,7 @@ class ControllerEmulator:
             if req and self.state == InterfaceState.OFF:
                 self.window.reset()
                 self._open_time = time.perf_counter()
-                self.krl_state = KrlState.IDLE
+                self._set_krl(KrlState.IDLE)
                 self.reason = FallbackReason.NONE
                 self._request = KrlRequest.NONE
                 self._transition(InterfaceState.MON, FallbackReason.NONE)
@@ -294,7 +306,7 @@ class ControllerEmulator:
                 self._start_braking()
                 self._transition(InterfaceState.OFF, FallbackReason.NONE)
 
-    def _send_measurement(self) -> float:
+    def _send_measurement(self) -> int:
         m = self.msr
         self._seq = next_sequence(self._seq)
         m.write_header(self._seq, self._refl)
@@ -331,30 +343,31 @@ class ControllerEmulator:
         m.msr_jnt_trq[:] = plant.torque_Nm
         m.est_ext_jnt_trq[:] = plant.external_torque_Nm
         # an unreachable remote only means a missing answer, which the statistics count
+        sent_ns = time.time_ns()  # the clock the kernel's arrival stamps use
         with contextlib.suppress(OSError):
             self.sock.sendto(m.buffer, self.remote)
-        return time.perf_counter()
+        return sent_ns
 
-    def _collect_answers(self, deadline: float, sent_at: float | None) -> tuple[bool, float]:
+    def _collect_answers(self, deadline: float, sent_at: int | None) -> tuple[bool, float]:
         """Read datagrams until the deadline; the first valid answer to this cycle counts."""
         answered = False
         latency = 0.0
         c = self.cmd
         while True:
-            remaining = deadline - time.perf_counter()
-            if remaining <= 0:
-                break
-            ready, _, _ = select.select([self.sock], [], [], remaining)
-            if not ready:
-                break
+            # read whatever has arrived first: an answer waiting in the socket when a late
+            # wake-up brings us here after the deadline still counts as in time
             while True:
                 try:
-                    nbytes, source = self.sock.recvfrom_into(c.buffer)
+                    nbytes, ancillary, _, source = self.sock.recvmsg_into([c.buffer], 64)
                 except (BlockingIOError, InterruptedError):
                     break
                 except OSError:
                     break
-                now = time.perf_counter()
+                now = time.time_ns()
+                for level, kind, data in ancillary:
+                    if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS:
+                        sec, nsec = _TIMESPEC.unpack_from(data)
+                        now = sec * 1_000_000_000 + nsec
                 if source != self.remote or c.header_error(nbytes) is not None:
                     self.invalid += 1
                     continue
@@ -363,12 +376,16 @@ class ControllerEmulator:
                     self.late_answers += 1  # stale, duplicated or reordered answer
                     continue
                 answered = True
-                latency = now - sent_at
+                latency = max(now - sent_at, 0) * 1e-9
                 self._refl = remote_seq
                 np.copyto(self._candidate, c.jnt_pos)
                 self._request = int(c.krl_int[KRL_REQUEST_INDEX])
                 self._mode = int(c.krl_int[KRL_MODE_INDEX])
                 self._flags = int(c.cmd_flags[0])
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0:
+                break
+            select.select([self.sock], [], [], remaining)
         return answered, latency
 
     # --- one cycle's decisions --------------------------------------------------------------
@@ -397,23 +414,23 @@ class ControllerEmulator:
         krl = self.krl_state
         if krl == KrlState.HALTED:
             if req == KrlRequest.NONE:
-                self.krl_state = KrlState.IDLE
+                self._set_krl(KrlState.IDLE)
         elif krl == KrlState.IDLE:
             if req == KrlRequest.START:
                 if not (self._flags & CommandFlags.JNTPOS) or self._mode != ControlMode.POSITION:
                     self._halt(FallbackReason.UNSUPPORTED)
                 else:
-                    self.krl_state = KrlState.STARTING
                     self.reason = FallbackReason.NONE
+                    self._set_krl(KrlState.STARTING)
                     self._good_cycles = 0
         elif krl == KrlState.STARTING:
             if req != KrlRequest.START:
-                self.krl_state = KrlState.IDLE
+                self._set_krl(KrlState.IDLE)
                 return
             good = answered and self.quality >= s.entry_quality
             self._good_cycles = self._good_cycles + 1 if good else 0
             if self._good_cycles >= s.entry_cycles and not self._braking:
-                self.krl_state = KrlState.COMMANDING
+                self._set_krl(KrlState.COMMANDING)
                 self._misses_in_row = 0
                 self._step[:] = 0.0
                 self._entry_flags = self._flags
@@ -467,16 +484,16 @@ class ControllerEmulator:
         """friStop from the controller's side: MON, brake the arm to rest."""
         if reason is not FallbackReason.REMOTE_STOP:
             self.fallbacks += 1
-        self.krl_state = krl
         self.reason = reason
+        self._set_krl(krl)
         self._start_braking()
         self._brake_step()
         np.copyto(self._base, self._commanded)
         self._transition(InterfaceState.MON, reason)
 
     def _halt(self, reason: FallbackReason) -> None:
-        self.krl_state = KrlState.HALTED
         self.reason = reason
+        self._set_krl(KrlState.HALTED)
 
     def _start_braking(self) -> None:
         self._braking = bool(np.any(self._step))
@@ -493,6 +510,11 @@ class ControllerEmulator:
         np.clip(self._commanded, self.limits.lower_rad, self.limits.upper_rad, out=self._commanded)
         if not step.any():
             self._braking = False
+
+    def _set_krl(self, state: KrlState) -> None:
+        if state != self.krl_state:
+            self.krl_state = state
+            self.krl_log.append((self.cycle, state, self.reason))
 
     def _transition(self, new: InterfaceState, reason: FallbackReason) -> None:
         old = self.state

@@ -3,8 +3,11 @@
 For every measurement packet the controller sends it records whether the matching answer came
 back before the next packet was due and, if so, how long it took. Over the window (100
 packets): answer rate, mean latency, jitter (spread of the latencies: max - min), miss rate;
-plus a miss counter since the connection opened. The thresholds that turn these into a
-quality level are not published by KUKA; ours are in ``QualityThresholds`` (docs/fri.md).
+plus a miss counter since the connection opened. Until the window has filled, its empty slots
+count as unanswered: a fresh connection climbs from UNACCEPTABLE to PERFECT over 100 packets,
+so one early hiccup cannot weigh more than one packet in a hundred. The thresholds that turn
+these into a quality level are not published by KUKA; ours are in ``QualityThresholds``
+(docs/fri.md).
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ class QualityWindow:
         self._answered = np.zeros(size, dtype=bool)
         self._latency_s = np.zeros(size)
         self._i = 0
-        self.count = 0  # packets in the window (< size at the start)
+        self.count = 0  # packets recorded in the window (< size at the start)
         self.miss_counter = 0  # since the connection opened
         self.answer_rate = 0.0
         self.miss_rate = 0.0
@@ -61,13 +64,9 @@ class QualityWindow:
             self.count += 1
         if not answered:
             self.miss_counter += 1
-        if self.count == self.size:
-            ans, lat = self._answered, self._latency_s
-        else:
-            idx = np.arange(self._i - self.count, self._i) % self.size
-            ans, lat = self._answered[idx], self._latency_s[idx]
+        ans, lat = self._answered, self._latency_s
         n_ok = int(np.count_nonzero(ans))
-        self.answer_rate = n_ok / self.count
+        self.answer_rate = n_ok / self.size
         self.miss_rate = 1.0 - self.answer_rate
         if n_ok:
             self.latency_s = float(lat.sum()) / n_ok

@@ -56,3 +56,17 @@ def test_slow_or_jittery_answers_cost_quality() -> None:
 
 def test_no_packets_is_unacceptable() -> None:
     assert QualityWindow(100).quality(T, TH) is Quality.UNACCEPTABLE
+
+
+def test_a_fresh_window_climbs_to_perfect_over_100_packets() -> None:
+    w = QualityWindow(100)
+    levels = []
+    for _ in range(100):
+        w.record(True, 0.0001)
+        levels.append(w.quality(T, TH))
+    assert levels[88] is Quality.UNACCEPTABLE  # 89 of 100 answered
+    assert levels[89] is Quality.BAD  # 90 of 100
+    assert levels[97] is Quality.OK  # 98 of 100
+    assert levels[98] is Quality.OK
+    assert levels[99] is Quality.PERFECT
+    assert w.miss_counter == 0  # empty slots are not misses
