@@ -1,0 +1,258 @@
+"""One grasp attempt, as in the paper: close on an object resting on a support, then take the
+support away and see whether the object stays in the hand.
+
+Phase 1 (``phase1_s``): the object rests on a support plane that collides with the object
+only; the hand, fixed at the palm pose, closes with the standard torque profile. Phase 2
+(``phase2_s``): the support is removed and the torque kept. The verdict is ``stable`` when the
+object ends slower than ``speed_tolerance_mps`` and within ``in_hand_distance_m`` of the hand.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+import pybullet as p
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from sim_twin.hand import SoftHandTwin
+from sim_twin.outcome import Contact, TrialOutcome, Verdict
+from sim_twin.world import GRAVITY_MPS2, close_world, new_world
+from softhand.config.campaign import CampaignConfig
+from softhand.config.hand import HandConfig
+
+PENETRATION_TOLERANCE_M = 0.001  # a start pose deeper in the object than this is infeasible
+SUPPORT_HALF_THICKNESS_M = 0.01
+
+
+class TrialObjectLike(Protocol):
+    """What a trial needs of an object (``planner.objects.GraspObject`` provides it)."""
+
+    name: str
+    convex_parts: tuple[np.ndarray, ...]
+    mass_kg: float
+    friction: float
+    center_of_mass_m: tuple[float, float, float]
+    inertia_kg_m2: np.ndarray
+
+
+@dataclass
+class TrialFrame:
+    """A sample of the attempt for replay (world frame = object frame at the start)."""
+
+    time_s: float
+    object_pose: tuple[np.ndarray, np.ndarray]
+    link_poses: dict[str, tuple[np.ndarray, np.ndarray]]
+    contacts: list[Contact]
+    support_present: bool
+
+
+def _pose_to_pybullet(T: np.ndarray) -> tuple[list[float], list[float]]:
+    return list(map(float, T[:3, 3])), list(map(float, Rotation.from_matrix(T[:3, :3]).as_quat()))
+
+
+class TrialRunner:
+    """Runs attempts of one hand on one object; reuses nothing between attempts but files.
+
+    Each attempt gets a fresh PyBullet world so that results never depend on what ran before
+    (bit-identical whatever the order or the worker). The object's convex parts are written
+    once per runner.
+    """
+
+    def __init__(self, hand: HandConfig, obj: TrialObjectLike, campaign: CampaignConfig) -> None:
+        if not obj.convex_parts:
+            raise ValueError(f"object {obj.name!r} has no convex parts for the dynamics")
+        self.hand = hand
+        self.obj = obj
+        self.campaign = campaign
+        self._folder = tempfile.TemporaryDirectory(prefix="softhand-trial-")
+        self._part_files = []
+        for i, vertices in enumerate(obj.convex_parts):
+            path = os.path.join(self._folder.name, f"part{i}.obj")
+            trimesh.convex.convex_hull(np.asarray(vertices)).export(path)
+            self._part_files.append(path)
+        inertia = np.asarray(obj.inertia_kg_m2, dtype=float)
+        principal, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
+        if np.linalg.det(axes) < 0:
+            axes[:, 0] = -axes[:, 0]
+        self._principal_inertia = np.maximum(principal, 1e-9)
+        self._inertia_quat = Rotation.from_matrix(axes).as_quat()
+        self._min_z = min(float(np.asarray(v)[:, 2].min()) for v in obj.convex_parts)
+
+    def close(self) -> None:
+        self._folder.cleanup()
+
+    def __enter__(self) -> TrialRunner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # --- scene -----------------------------------------------------------------------------
+
+    def _add_object(self, client: int) -> int:
+        n = len(self._part_files)
+        shape = p.createCollisionShapeArray(
+            [p.GEOM_MESH] * n, fileNames=self._part_files, meshScales=[[1, 1, 1]] * n,
+            physicsClientId=client,
+        )
+        body = p.createMultiBody(
+            baseMass=self.obj.mass_kg, baseCollisionShapeIndex=shape,
+            basePosition=[0, 0, 0], baseInertialFramePosition=list(self.obj.center_of_mass_m),
+            baseInertialFrameOrientation=list(self._inertia_quat), physicsClientId=client,
+        )
+        p.changeDynamics(body, -1, lateralFriction=self.obj.friction,
+                         localInertiaDiagonal=list(self._principal_inertia),
+                         linearDamping=0.0, angularDamping=0.0, restitution=0.0,
+                         physicsClientId=client)
+        return body
+
+    def _add_support(self, client: int) -> int:
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[2.0, 2.0, SUPPORT_HALF_THICKNESS_M],
+                                       physicsClientId=client)
+        body = p.createMultiBody(0, shape, basePosition=[0, 0, self._min_z
+                                                         - SUPPORT_HALF_THICKNESS_M],
+                                 physicsClientId=client)
+        p.changeDynamics(body, -1, lateralFriction=self.obj.friction, physicsClientId=client)
+        return body
+
+    # --- the attempt ----------------------------------------------------------------------
+
+    def run(self, T_O_P: np.ndarray, record: Callable[[TrialFrame], None] | None = None,
+            record_every_s: float = 0.02) -> TrialOutcome:
+        """One attempt with the palm at ``T_O_P`` (4x4, palm frame in the object frame)."""
+        start = time.perf_counter()
+        timing = self.campaign.trial
+        early = self.campaign.early_stop
+        dt = timing.time_step_s
+        client = new_world(dt)
+        try:
+            obj = self._add_object(client)
+            support = self._add_support(client)
+            twin = SoftHandTwin(client, self.hand, _pose_to_pybullet(T_O_P))
+            for link in twin.link_index.values():  # the support touches the object only
+                p.setCollisionFilterPair(support, twin.body, -1, link, 0, physicsClientId=client)
+            p.performCollisionDetection(physicsClientId=client)
+            depth, link = self._deepest_penetration(client, twin, obj)
+            if depth > PENETRATION_TOLERANCE_M:
+                return TrialOutcome(
+                    Verdict.INFEASIBLE, None, None, reason=f"start pose penetrates the object "
+                    f"by {depth * 1000:.1f} mm at {link}",
+                    wall_time_s=time.perf_counter() - start)
+            start_pos = np.array(p.getBasePositionAndOrientation(obj, physicsClientId=client)[0])
+            phase1 = round(timing.phase1_s / dt)
+            total = phase1 + round(timing.phase2_s / dt)
+            every = max(1, round(record_every_s / dt))
+            check = max(1, round(early.check_period_s / dt))
+            profile = self.hand.closing_profile
+            steps = 0
+            ended_early = False
+            drop_start_z = start_pos[2]
+            for k in range(total):
+                if k == phase1:
+                    p.removeBody(support, physicsClientId=client)
+                    support = -1
+                    drop_start_z = p.getBasePositionAndOrientation(
+                        obj, physicsClientId=client)[0][2]
+                twin.apply_synergy(profile.eta_at(k * dt))
+                p.stepSimulation(physicsClientId=client)
+                steps += 1
+                if record is not None and k % every == 0:
+                    record(self._frame(client, twin, obj, (k + 1) * dt, support >= 0))
+                if (early.enabled and k >= phase1 and (k - phase1) % check == 0
+                        and self._surely_dropped(client, twin, obj, drop_start_z)):
+                    ended_early = True
+                    break
+            q = twin.joint_angles()
+            if not np.all(np.isfinite(q)):
+                return TrialOutcome(Verdict.ERROR, None, None, reason="non-finite joint angles",
+                                    physics_steps=steps, sim_time_s=steps * dt,
+                                    wall_time_s=time.perf_counter() - start)
+            pos = np.array(p.getBasePositionAndOrientation(obj, physicsClientId=client)[0])
+            speed = float(np.linalg.norm(p.getBaseVelocity(obj, physicsClientId=client)[0]))
+            gap = self._hand_distance(client, twin, obj)
+            contacts = self._contacts(client, twin, obj)
+            in_hand = gap <= timing.in_hand_distance_m
+            stable = (not ended_early) and in_hand and speed < timing.speed_tolerance_mps
+            if stable:
+                reason = ""
+            elif not in_hand:
+                away = f"{gap * 1000:.0f} mm" if np.isfinite(gap) else "far"
+                reason = f"object left the hand ({away} away)"
+            else:
+                reason = f"object still moving at {speed:.3f} m/s"
+            return TrialOutcome(
+                verdict=Verdict.STABLE if stable else Verdict.UNSTABLE,
+                closure_index_pct=twin.closure_index(q),
+                net_force_N=net_force(contacts_force_vectors(client, twin, obj),
+                                      self.obj.mass_kg),
+                final_q_rad=dict(zip(twin.joint_names, map(float, q), strict=True)),
+                contacts=contacts,
+                object_displacement_m=float(np.linalg.norm(pos - start_pos)),
+                object_final_speed_mps=speed,
+                sim_time_s=steps * dt,
+                wall_time_s=time.perf_counter() - start,
+                physics_steps=steps,
+                ended_early=ended_early,
+                reason=reason,
+            )
+        finally:
+            close_world(client)
+
+    # --- measurements ---------------------------------------------------------------------
+
+    def _deepest_penetration(self, client: int, twin: SoftHandTwin, obj: int) -> tuple[float, str]:
+        points = p.getClosestPoints(twin.body, obj, 0.0, physicsClientId=client)
+        if not points:
+            return 0.0, ""
+        worst = min(points, key=lambda c: c[8])
+        return -float(worst[8]), twin.link_names.get(worst[3], str(worst[3]))
+
+    def _hand_distance(self, client: int, twin: SoftHandTwin, obj: int) -> float:
+        reach = self.campaign.trial.in_hand_distance_m * 5.0
+        points = p.getClosestPoints(twin.body, obj, reach, physicsClientId=client)
+        return min((float(c[8]) for c in points), default=float("inf"))
+
+    def _surely_dropped(self, client: int, twin: SoftHandTwin, obj: int, z0: float) -> bool:
+        """Certain failure: fallen far, touching nothing, out of reach and still falling."""
+        pos = p.getBasePositionAndOrientation(obj, physicsClientId=client)[0]
+        if z0 - pos[2] < self.campaign.early_stop.fall_drop_m:
+            return False
+        vz = p.getBaseVelocity(obj, physicsClientId=client)[0][2]
+        return vz < 0.0 and self._hand_distance(client, twin, obj) > \
+            self.campaign.trial.in_hand_distance_m * 3.0
+
+    def _contacts(self, client: int, twin: SoftHandTwin, obj: int) -> list[Contact]:
+        return [Contact(twin.link_names.get(c[3], str(c[3])), tuple(map(float, c[6])), float(c[9]))
+                for c in p.getContactPoints(twin.body, obj, physicsClientId=client)]
+
+    def _frame(self, client: int, twin: SoftHandTwin, obj: int, t: float,
+               support_present: bool) -> TrialFrame:
+        pos, quat = p.getBasePositionAndOrientation(obj, physicsClientId=client)
+        return TrialFrame(t, (np.array(pos), np.array(quat)), twin.link_poses(),
+                          self._contacts(client, twin, obj), support_present)
+
+
+def contacts_force_vectors(client: int, twin: SoftHandTwin, obj: int) -> np.ndarray:
+    """(n, 3) contact force vectors on the object (normal plus both friction directions), N."""
+    rows = []
+    for c in p.getContactPoints(twin.body, obj, physicsClientId=client):
+        normal_on_b = np.array(c[7])  # from the hand towards the object
+        f = c[9] * normal_on_b + c[10] * np.array(c[11]) + c[12] * np.array(c[13])
+        rows.append(f)
+    return np.array(rows).reshape(-1, 3)
+
+
+def net_force(forces_N: np.ndarray, mass_kg: float) -> float:
+    """Eq. 5 of the paper: sqrt(sum_i f_i^T f_i - w^T w), w the object's weight (N).
+
+    Zero when the contact forces are smaller than the weight (nothing is squeezed).
+    """
+    weight = mass_kg * GRAVITY_MPS2
+    return float(np.sqrt(max(0.0, float(np.sum(forces_N * forces_N)) - weight * weight)))
