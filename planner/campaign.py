@@ -262,6 +262,8 @@ class TrialExecutor(Protocol):
 
     def close(self) -> None: ...
 
+    def abort(self) -> None: ...
+
     def describe(self) -> str: ...
 
 
@@ -296,6 +298,9 @@ class InlineExecutor:
     def close(self) -> None:
         _close_runners()
 
+    def abort(self) -> None:
+        _close_runners()
+
     def describe(self) -> str:
         return "in this process"
 
@@ -309,6 +314,7 @@ class LocalPoolExecutor:
         if workers < 1:
             raise ExecutorError(f"--workers {workers}: need at least 1 worker process")
         self.slots = workers
+        self._aborted = False
         self._pool = ProcessPoolExecutor(
             max_workers=workers,
             mp_context=multiprocessing.get_context(start_method),
@@ -332,7 +338,20 @@ class LocalPoolExecutor:
         return [f for f in futures if f.cancel()]
 
     def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        if not self._aborted:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def abort(self) -> None:
+        """Stop at once (a second Ctrl-C): running trials are lost, stored ones are kept."""
+        self._aborted = True
+        processes = list((getattr(self._pool, "_processes", None) or {}).values())
+        for process in processes:
+            with contextlib.suppress(Exception):
+                process.terminate()
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            with contextlib.suppress(Exception):
+                process.join(timeout=5)
 
     def describe(self) -> str:
         return f"{self.slots} local worker process{'es' if self.slots != 1 else ''}"
@@ -381,6 +400,9 @@ class DaskExecutor:
 
     def close(self) -> None:
         self._client.close()
+
+    def abort(self) -> None:
+        self._client.close(timeout=5)
 
     def describe(self) -> str:
         return f"Dask cluster {self.address} ({self.slots} worker threads)"

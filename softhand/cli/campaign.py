@@ -87,6 +87,13 @@ def plan(
                     store, row.id, inputs.geometry, inputs.spec, executor,
                     progress=progress, stop=stop,
                 )
+            except KeyboardInterrupt:  # the second Ctrl-C: stop now, keep what is stored
+                executor.abort()
+                typer.echo(
+                    f"aborted: {store.count_trials(row.id)} trials stored in {db}; "
+                    f"run the same command again to resume", err=True,
+                )
+                raise typer.Exit(130) from None
             finally:
                 executor.close()
         reports = [r for r in campaign_reports(store, inputs.object_record.name)

@@ -351,3 +351,32 @@ def test_sphere_baseline_runs_its_grid_once_with_no_clouds(tmp_path, tiny, fake_
     assert camp["strategy"] == "sphere" and camp["table_I"]["clouds"] == 0
     paper = run_json(capsys, *args, "--strategy", "paper")["campaigns"][0]
     assert paper["strategy"] == "surface" and paper["campaign_id"] != camp["campaign_id"]
+
+
+def test_second_ctrl_c_aborts_at_once_keeping_what_is_stored(tmp_path, tiny, fake_env):
+    db = tmp_path / "g.sqlite"
+    proc = start_plan(fake_env, db, tiny, sleep_s=60.0)  # trials far longer than the wait below
+    try:
+        deadline = time.monotonic() + 60
+        while "campaign 1 on" not in (proc.stderr.readline() or ""):
+            assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(1.0)  # the workers are inside their first trials
+        os.killpg(proc.pid, signal.SIGINT)
+        time.sleep(0.3)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=30)  # a wait for the running trials would take 60 s
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 130, err
+    assert "aborted" in err and "resume" in err
+    assert check_rows_complete(db) == 0
+    deadline = time.monotonic() + 10  # its worker processes are gone too
+    while True:
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        assert time.monotonic() < deadline, "worker processes left behind"
+        time.sleep(0.1)
