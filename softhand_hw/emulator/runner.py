@@ -87,8 +87,7 @@ class EmulatorRunner(ABC):
             self.faults.counters.ignored_while_silent += len(frames)
             return
         now = self.clock()
-        with self.lock:
-            self.firmware.advance(now)
+        with self.lock:  # answer from the last 1 ms step, like the board: no catch-up first
             replies = []
             for frame in frames:
                 self.requests += 1

@@ -48,10 +48,10 @@ def test_ping_info_status(capsys, pty_board):
 
 def test_close_then_open(capsys, pty_board):
     port = ["--port", pty_board.device_path]
-    closed = run_json(capsys, "hand", "close", *port, "--closure", "0.5", "--wait-s", "1.5")
+    closed = run_json(capsys, "hand", "close", *port, "--closure", "0.5", "--wait-s", "1.0")
     assert closed["active"] is True
     assert abs(closed["position_ticks"] - 9500) < 100
-    opened = run_json(capsys, "hand", "open", *port, "--wait-s", "1.5")
+    opened = run_json(capsys, "hand", "open", *port, "--wait-s", "1.0")
     assert opened["position_ticks"] < 100
 
 
