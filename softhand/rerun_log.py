@@ -75,3 +75,41 @@ def write_closure_recording(path: str | Path, hand, trace) -> None:
         log_link_poses(rec, poses)
         log_joint_angles(rec, names, q)
     rec.flush()
+
+
+def write_trial_recording(path: str | Path, hand, obj, frames, outcome) -> None:
+    """A grasp attempt (``sim_twin.trial.TrialFrame`` samples) as an .rrd file."""
+    import rerun as rr
+
+    rec = new_recording("softhand_trial", path)
+    log_hand_geometry(rec, hand)
+    mesh = obj.mesh
+    rec.log("world/object/mesh", rr.Mesh3D(vertex_positions=np.asarray(mesh.vertices),
+                                            triangle_indices=np.asarray(mesh.faces),
+                                            albedo_factor=(90, 140, 220)), static=True)
+    half = 0.25
+    z_min = float(np.asarray(mesh.vertices)[:, 2].min())
+    support_shown = False
+    for frame in frames:
+        rec.set_time("sim_time", duration=frame.time_s)
+        pos, quat = frame.object_pose
+        rec.log("world/object", rr.Transform3D(translation=pos, quaternion=quat))
+        log_link_poses(rec, frame.link_poses)
+        if frame.support_present and not support_shown:
+            rec.log("world/support", rr.Boxes3D(centers=[(0, 0, z_min - 0.005)],
+                                                 half_sizes=[(half, half, 0.005)],
+                                                 colors=[(120, 120, 120, 120)]))
+            support_shown = True
+        elif not frame.support_present and support_shown:
+            rec.log("world/support", rr.Clear(recursive=True))
+            rec.log("events", rr.TextLog("support removed"))
+            support_shown = False
+        points = [c.point_m for c in frame.contacts]
+        if points:
+            rec.log("world/contacts", rr.Points3D(points, radii=0.002, colors=[(255, 40, 40)],
+                                                  labels=[f"{c.normal_force_N:.2f} N"
+                                                          for c in frame.contacts]))
+        else:
+            rec.log("world/contacts", rr.Clear(recursive=False))
+    rec.log("events", rr.TextLog(f"verdict: {outcome.verdict.value} {outcome.reason}".strip()))
+    rec.flush()
