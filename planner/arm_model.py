@@ -14,7 +14,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from softhand.config.arm import ArmConfig
-from softhand.config.cell import HandMount
+from softhand.config.cell import CellConfig, HandMount
 
 BASE_LINK = "base_link"
 FLANGE_LINK = "flange"
@@ -231,13 +231,18 @@ def envelope_hand_urdf(mount: HandMount) -> str:
     return ET.tostring(robot, encoding="unicode")
 
 
-def hand_urdf_for(mount: HandMount) -> str:
-    """The hand attached at the palm: a URDF whose root link is ``palm``, in the palm frame P.
+def hand_urdf_for(cell: CellConfig) -> str:
+    """The hand hung at the palm: a URDF whose root link is ``palm``, in the palm frame P.
 
-    The one place that chooses the hand model: switch to the twin's SoftHand by returning
-    ``sim_twin.hand_model.hand_urdf(hand_config)`` here.
+    The one place that chooses the hand model: the twin's SoftHand from the cell's hand config
+    (fingers open at zero), or the mount's box envelope when the cell names no hand.
     """
-    return envelope_hand_urdf(mount)
+    if cell.hand is None:
+        return envelope_hand_urdf(cell.hand_mount)
+    from sim_twin.hand_model import hand_urdf
+    from softhand.config.hand import load_hand
+
+    return hand_urdf(load_hand(cell.hand))
 
 
 def attach_hand(
@@ -260,7 +265,11 @@ def arm_urdf(
     hand_urdf: str | None = None,
     link_radius_m: float = DEFAULT_LINK_RADIUS_M,
 ) -> str:
-    """URDF text of the arm; with ``mount``, also the mount and the hand (``hand_urdf_for``)."""
+    """URDF text of the arm; with ``mount``, also the mount and ``hand_urdf`` at the palm.
+
+    Without ``hand_urdf`` the hand is the mount's box envelope; ``hand_urdf_for(cell)`` gives
+    the cell's hand.
+    """
     robot = arm_element(arm, link_radius_m)
     if mount is not None:
         robot.set("name", f"{arm.name}_softhand")
@@ -268,7 +277,7 @@ def arm_urdf(
         frames = mount.flange_to_parts()
         T_base_P = np.linalg.inv(frames["hand_base"]) @ frames["palm"]
         attach_hand(
-            robot, parent, T_base_P, hand_urdf if hand_urdf is not None else hand_urdf_for(mount)
+            robot, parent, T_base_P, envelope_hand_urdf(mount) if hand_urdf is None else hand_urdf
         )
     ET.indent(robot)
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"

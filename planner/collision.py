@@ -14,7 +14,8 @@ import tempfile
 
 import numpy as np
 
-from planner.arm_model import FLANGE_LINK, arm_urdf, link_name
+import sim_twin  # noqa: F401  (imports PyBullet without its banner on stdout)
+from planner.arm_model import FLANGE_LINK, arm_urdf, hand_urdf_for, link_name
 from planner.motion_errors import MotionError
 from planner.trajectory import Segment
 from softhand.config.arm import ArmConfig
@@ -39,15 +40,39 @@ class CollisionError(MotionError):
         )
 
 
-def _quaternion_xyzw(R: np.ndarray) -> list[float]:
-    """Unit quaternion (x, y, z, w) of a rotation matrix."""
-    w = np.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2.0
-    x = np.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2.0
-    y = np.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2.0
-    z = np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0
-    x = np.copysign(x, R[2, 1] - R[1, 2])
-    y = np.copysign(y, R[0, 2] - R[2, 0])
-    z = np.copysign(z, R[1, 0] - R[0, 1])
+def quaternion_xyzw(R: np.ndarray) -> list[float]:
+    """Unit quaternion (x, y, z, w) of a rotation matrix, from its largest component."""
+    t = float(np.trace(R))
+    if t > max(R[0, 0], R[1, 1], R[2, 2]):
+        w = 0.5 * np.sqrt(1.0 + t)
+        x, y, z = (
+            (R[2, 1] - R[1, 2]) / (4 * w),
+            (R[0, 2] - R[2, 0]) / (4 * w),
+            (R[1, 0] - R[0, 1]) / (4 * w),
+        )
+    elif R[0, 0] >= R[1, 1] and R[0, 0] >= R[2, 2]:
+        x = 0.5 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        w, y, z = (
+            (R[2, 1] - R[1, 2]) / (4 * x),
+            (R[0, 1] + R[1, 0]) / (4 * x),
+            (R[0, 2] + R[2, 0]) / (4 * x),
+        )
+    elif R[1, 1] >= R[2, 2]:
+        y = 0.5 * np.sqrt(1.0 - R[0, 0] + R[1, 1] - R[2, 2])
+        w, x, z = (
+            (R[0, 2] - R[2, 0]) / (4 * y),
+            (R[0, 1] + R[1, 0]) / (4 * y),
+            (R[1, 2] + R[2, 1]) / (4 * y),
+        )
+    else:
+        z = 0.5 * np.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
+        w, x, y = (
+            (R[1, 0] - R[0, 1]) / (4 * z),
+            (R[0, 2] + R[2, 0]) / (4 * z),
+            (R[1, 2] + R[2, 1]) / (4 * z),
+        )
+    if w < 0:
+        x, y, z, w = -x, -y, -z, -w
     return [float(x), float(y), float(z), float(w)]
 
 
@@ -62,6 +87,7 @@ class CollisionChecker:
         clearance_m: float | None = None,
         hand_urdf: str | None = None,
     ) -> None:
+        """The cell's scene; ``hand_urdf`` defaults to the cell's hand (``hand_urdf_for``)."""
         import pybullet as p
 
         self._p = p
@@ -78,7 +104,7 @@ class CollisionChecker:
         fd, path = tempfile.mkstemp(suffix=".urdf")
         try:
             with os.fdopen(fd, "w") as handle:
-                handle.write(arm_urdf(arm, cell.hand_mount, hand_urdf))
+                handle.write(arm_urdf(arm, cell.hand_mount, hand_urdf or hand_urdf_for(cell)))
             self.robot = p.loadURDF(path, useFixedBase=True, physicsClientId=cid)
         finally:
             os.unlink(path)
@@ -136,7 +162,7 @@ class CollisionChecker:
             baseMass=0.0,
             baseCollisionShapeIndex=shape,
             basePosition=T[:3, 3].tolist(),
-            baseOrientation=_quaternion_xyzw(T[:3, :3]),
+            baseOrientation=quaternion_xyzw(T[:3, :3]),
             physicsClientId=self.client,
         )
 

@@ -20,8 +20,12 @@ from planner.arm_model import FLANGE_LINK, PALM_LINK, arm_urdf
 from planner.motion_errors import MotionError
 from softhand.config.arm import ArmConfig
 
-POSITION_TOLERANCE_M = 1e-6
-ORIENTATION_TOLERANCE_RAD = 1e-6
+POSITION_TOLERANCE_M = 1e-8
+ORIENTATION_TOLERANCE_RAD = 1e-8
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if math.isfinite(value) else None
 
 
 class IKError(MotionError):
@@ -50,19 +54,21 @@ class IKError(MotionError):
         self.seeds_tried = seeds_tried
         self.best_q = best_q
         self.joints_at_limit = joints_at_limit
-        super().__init__(
-            f"IK failed ({reason}): {detail}; position error {position_error_m * 1e3:.3f} mm, "
-            f"orientation error {math.degrees(orientation_error_rad):.3f} deg "
-            f"after {seeds_tried} seed(s)"
-        )
+        message = f"IK failed ({reason}): {detail}"
+        if math.isfinite(position_error_m):
+            message += (
+                f"; position error {position_error_m * 1e3:.3f} mm, orientation error "
+                f"{math.degrees(orientation_error_rad):.3f} deg after {seeds_tried} seed(s)"
+            )
+        super().__init__(message)
 
     def diagnostics(self) -> dict:
         """The failure as plain data (for ``--json``)."""
         return {
             "reason": self.reason,
             "detail": self.detail,
-            "position_error_m": self.position_error_m,
-            "orientation_error_rad": self.orientation_error_rad,
+            "position_error_m": _finite_or_none(self.position_error_m),
+            "orientation_error_rad": _finite_or_none(self.orientation_error_rad),
             "seeds_tried": self.seeds_tried,
             "joints_at_limit": list(self.joints_at_limit),
             "best_q_rad": None if self.best_q is None else self.best_q.tolist(),

@@ -148,7 +148,7 @@ def test_cartesian_line_too_fast_for_the_joints_is_slowed_down(setup):
 def test_grasp_motion_reaches_the_grasp_and_lifts(setup):
     _, cell, kin, limits = setup
     T_O_P = np.eye(4)
-    T_O_P[:3, :3] = np.array([[0, 1, 0], [1, 0, 0], [0, 0, -1]]).T  # palm down, fingers +x
+    T_O_P[:3, :3] = np.array([[-1, 0, 0], [0, 1, 0], [0, 0, -1]]).T  # palm down, fingers +y
     T_O_P[:3, 3] = [0.0, 0.0, 0.105]
     T_grasp = cell.T_B_O("cup") @ T_O_P
     q_home = np.array(cell.home_q_rad)

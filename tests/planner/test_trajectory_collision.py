@@ -24,7 +24,7 @@ def scene():
 
 def _top_grasp(cell, height_m: float) -> np.ndarray:
     T_O_P = np.eye(4)
-    T_O_P[:3, :3] = np.array([[0, 1, 0], [1, 0, 0], [0, 0, -1]]).T  # palm down, fingers +x
+    T_O_P[:3, :3] = np.array([[-1, 0, 0], [0, 1, 0], [0, 0, -1]]).T  # palm down, fingers +y
     T_O_P[:3, 3] = [0.0, 0.0, height_m]
     return cell.T_B_O("cup") @ T_O_P
 
@@ -62,7 +62,8 @@ def test_hand_inside_the_object_counts_only_where_it_should(scene):
     with pytest.raises(CollisionError) as caught:
         checker.check_segment(Segment("transfer", q[None, :], CYCLE))
     assert caught.value.obstacle == "object"
-    assert caught.value.link in ("palm", "hand_base", "clamp", "coupler")
+    arm_links = {checker.link_names[i] for i in checker.arm_link_ids}
+    assert caught.value.link not in arm_links  # the hand or its mount, not the arm
     # on the approach only the arm is kept off the object, on the lift not even that
     checker.check_segment(Segment("approach", q[None, :], CYCLE))
     checker.check_segment(Segment("lift", q[None, :], CYCLE))
