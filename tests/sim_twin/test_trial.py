@@ -1,0 +1,129 @@
+"""The grasp trial: verdicts against poses whose outcome is clear, thin walls, bookkeeping."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from planner.objects import load_object
+from planner.poses import campaign_points, point_poses
+from sim_twin.outcome import Verdict
+from sim_twin.trial import TrialRunner, net_force
+from softhand.cli import main
+from softhand.config.campaign import load_campaign
+from softhand.config.hand import load_hand
+
+
+def palm_pose(origin, palm_z, palm_y) -> np.ndarray:
+    """T_O_P from the palm normal (+z) and the finger direction (+y)."""
+    z = np.asarray(palm_z, float) / np.linalg.norm(palm_z)
+    y = np.asarray(palm_y, float)
+    y = y - y.dot(z) * z
+    y /= np.linalg.norm(y)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = np.cross(y, z), y, z, origin
+    return T
+
+
+@pytest.fixture(scope="module")
+def cup():
+    return load_object("cup")
+
+
+@pytest.fixture(scope="module")
+def campaign():
+    return load_campaign("paper")
+
+
+@pytest.fixture(scope="module")
+def runner(cup, campaign):
+    with TrialRunner(load_hand(), cup, campaign) as r:
+        yield r
+
+
+def test_a_paper_pose_on_the_cup_body_is_stable_and_held_by_several_fingers(runner, cup,
+                                                                           campaign):
+    points = campaign_points(cup.mesh, campaign)
+    pose = point_poses(points, points.stage1[3], campaign)[0]
+    # The pose faces the surface: palm normal against the outward normal, 5 mm outside.
+    normal = points.pool.normals[points.stage1[3]]
+    assert pose[:3, 2] @ normal == pytest.approx(-1.0)
+    outcome = runner.run(pose)
+    assert outcome.verdict is Verdict.STABLE, outcome.reason
+    fingers = {c.link.split("_")[0] for c in outcome.contacts}
+    assert len(fingers) >= 2
+    assert outcome.object_final_speed_mps < campaign.trial.speed_tolerance_mps
+    assert 0.0 < outcome.closure_index_pct < 100.0
+    assert outcome.sim_time_s == pytest.approx(5.0)
+
+
+def test_palm_facing_away_from_the_cup_is_unstable(runner, cup):
+    x_min = cup.mesh.bounds[0][0]
+    outcome = runner.run(palm_pose([x_min - 0.06, 0.0, 0.05], [-1, 0, 0], [0, 0, 1]))
+    assert outcome.verdict is Verdict.UNSTABLE
+    assert "left the hand" in outcome.reason
+    assert outcome.object_displacement_m > 0.05  # it fell once the support went away
+
+
+def test_pose_inside_the_cup_is_infeasible_before_any_step(runner, cup):
+    outcome = runner.run(palm_pose([0.0, 0.0, 0.02], [0, 0, -1], [0, 1, 0]))
+    assert outcome.verdict is Verdict.INFEASIBLE
+    assert outcome.physics_steps == 0
+    assert "penetrates" in outcome.reason
+
+
+def test_thin_cup_wall_is_not_tunnelled(runner, cup):
+    """The hand closes from above onto the rim: no finger link may end inside the wall."""
+    frames = []
+    top = cup.mesh.bounds[1][2]
+    radius = cup.mesh.bounds[1][1]
+    pose = palm_pose([0.0, -radius, top + 0.02], [0, 0, -1], [0, 1, 0])
+    outcome = runner.run(pose, record=frames.append)
+    assert outcome.verdict is not Verdict.INFEASIBLE
+    last = frames[-1]
+    pos, quat = last.object_pose
+    R = Rotation.from_quat(quat).as_matrix()
+    centres = []
+    for name, (p_link, q_link) in last.link_poses.items():
+        if name == "palm" or name.endswith("_virtual"):
+            continue
+        axis = Rotation.from_quat(q_link).as_matrix()[:, 1]
+        for s in (0.0, 0.005, 0.01):  # along the capsule's axis
+            centres.append(R.T @ (p_link + s * axis - pos))
+    assert not cup.mesh.contains(np.array(centres)).any()
+    assert all(np.isfinite(list(outcome.final_q_rad.values())))
+
+
+def test_same_pose_gives_identical_outcomes(runner, cup, campaign):
+    points = campaign_points(cup.mesh, campaign)
+    pose = point_poses(points, points.stage1[5], campaign)[0]
+    a, b = runner.run(pose), runner.run(pose)
+    assert a.verdict == b.verdict and a.final_q_rad == b.final_q_rad
+    assert a.net_force_N == b.net_force_N
+
+
+def test_net_force_follows_equation_5():
+    forces = np.array([[3.0, 0.0, 4.0], [0.0, 12.0, 0.0]])  # |f|^2 = 25 + 144
+    weight = 0.5 * 9.81
+    assert net_force(forces, 0.5) == pytest.approx(np.sqrt(169 - weight**2))
+    assert net_force(np.zeros((0, 3)), 0.5) == 0.0
+
+
+def test_cli_trial_json_record(capsys):
+    assert main(["trial", "cup", "--point-index", "0", "--roll", "0", "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record["verdict"] in {"stable", "unstable", "infeasible"}
+    for key in ("closure_index_pct", "net_force_N", "final_q_rad", "contacts",
+                "object_displacement_m", "object_final_speed_mps", "sim_time_s",
+                "wall_time_s", "T_O_P"):
+        assert key in record
+
+
+def test_cli_trial_refuses_bad_input(capsys, tmp_path):
+    assert main(["trial", "cup", "--point-index", "99999", "--roll", "0"]) == 2
+    assert "point index" in capsys.readouterr().err
+    assert main(["trial", "cup", "--pose", "0", "0", "0.1", "0", "0", "0", "3"]) == 2
+    assert "unit length" in capsys.readouterr().err
