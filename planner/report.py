@@ -195,18 +195,25 @@ def write_figure(db: GraspDB, campaign: CampaignRow, path: str | Path) -> Path:
     span = pts if len(pts) else _origins(trials)
     for k, (title, subset, with_failures) in enumerate(panels):
         ax = fig.add_subplot(2, 2, k + 1, projection="3d")
+        ax.computed_zorder = False  # draw in the order below: points, failures, successes
         ax.set_title(title)
         if len(pts):
             ax.scatter(*pts.T, s=2 if k else 4, c=[np.array(GREY) / 255], alpha=0.35 if k else 0.9,
-                       depthshade=False)
+                       depthshade=False, zorder=1)
         ok = [t for t in subset if t.verdict == "stable"]
         bad = [t for t in subset if t.verdict != "stable"] if with_failures else []
-        for group, colour in ((bad, RED), (ok, GREEN)):
+        for z, (group, colour, label) in enumerate(
+            ((bad, RED, "not stable"), (ok, GREEN, "stable")), start=2
+        ):
             if not group:
                 continue
             o, n = _origins(group), _palm_normals(group)
-            ax.scatter(*o.T, s=10, c=[np.array(colour) / 255], depthshade=False)
-            ax.quiver(*o.T, *(n * 0.01).T, color=np.array(colour) / 255, linewidth=0.6)
+            ax.scatter(*o.T, s=12, c=[np.array(colour) / 255], depthshade=False, zorder=z,
+                       label=f"{label} ({len(group)})")
+            ax.quiver(*o.T, *(n * 0.01).T, color=np.array(colour) / 255, linewidth=0.6,
+                      zorder=z)
+        if ok or bad:
+            ax.legend(loc="upper left", fontsize=8)
         if len(span):
             lo, hi = span.min(axis=0), span.max(axis=0)
             centre, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 1e-3) * 1.15

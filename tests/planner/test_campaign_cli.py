@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from campaign_fakes import fake_verdict
 
@@ -260,7 +261,14 @@ def test_figure_and_rerun_recording(tmp_path, tiny, fake_env, capsys):
     out = run_json(capsys, "report", "--db", str(db), "--object", "cup", "--figure", str(png),
                    "--rrd", str(rrd), "--json")
     assert out["figure"] == str(png)
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    from matplotlib.image import imread
+
+    from planner.report import GREEN, RED
+
+    pixels = (imread(png)[..., :3] * 255).reshape(-1, 3)
+    for colour in (GREEN, RED):  # stable and failed palm poses are both drawn
+        assert (np.abs(pixels - np.array(colour)).max(axis=1) < 12).sum() > 50
     trial_ids = set(db_rows(db)[k][0] for k in db_rows(db))
     entities = {str(chunk.entity_path) for chunk in RrdReader(rrd).stream()}
     logged = {int(e.rsplit("/", 1)[1]) for e in entities if "/trials/" in e}
