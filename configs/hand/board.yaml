@@ -12,4 +12,5 @@ device_id: 1
 timeout_s: 0.2
 attempts: 3
 closed_ticks: null
-watchdog_s: 0.5     # the board opens the hand if the host is silent this long (0 disables)
+watchdog_s: 0.5     # for long-running controllers (grasp execution): the board opens the hand if
+                    # the host is silent this long; one-shot CLI commands leave it as it is

@@ -132,3 +132,9 @@ def test_help_has_examples():
     out = subprocess.run([str(SOFTHAND), "hand-emulator", "--help"], capture_output=True,
                          text=True, timeout=60)
     assert "Example: softhand hand-emulator" in out.stdout
+
+
+def test_hand_emulator_on_a_missing_can_interface_fails_with_exit_1(capsys):
+    assert main(["hand-emulator", "--can", "x", "--interface", "no-such-interface"]) == 1
+    assert "cannot open CAN channel" in capsys.readouterr().err
+    assert main(["hand-emulator", "--watchdog-action", "explode"]) == 2

@@ -179,10 +179,11 @@ def test_close_with_profile_records_position_and_current(board):
     assert arr["t_s"][-1] >= profile.duration_s
     assert all(abs(c - profile.current_at(t)) <= 1 for t, c in zip(record.t_s,
                record.commanded_mA, strict=True))
-    # the board applies what was commanded (one cycle late at most)
+    # the board applies what was commanded: each measured current is one of the currents
+    # commanded so far (the latest its 1 ms loop has picked up), and the last is held
     c, m = record.commanded_mA, record.current_mA
-    assert all(min(abs(m[i] - c[i]), abs(m[i] - c[max(i - 1, 0)])) <= 1 for i in range(len(c)))
-    assert m[-1] == c[-1] == 400  # held at the end
+    assert all(m[i] in {0, *c[: i + 1]} for i in range(len(c)))
+    assert m[-1] == c[-1] == 400
     assert arr["position_ticks"][-1] > arr["position_ticks"][0] + 1000  # the hand closed
 
 
