@@ -1,0 +1,63 @@
+"""Cost of the twin hand: microseconds per physics step and real-time factor of a free closure.
+
+Run: .venv/bin/python benchmarks/twin_step.py [--seconds 5] [--repeats 3]
+Prints figures; it asserts nothing (timings on a shared machine are noisy).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import pybullet as p
+
+import sim_twin  # noqa: F401  (quiet PyBullet import)
+from sim_twin.closure import free_closure
+from sim_twin.hand import SoftHandTwin
+from sim_twin.world import close_world, new_world
+from softhand.config.hand import load_hand
+
+
+def per_step_us(hand, steps: int) -> tuple[float, float]:
+    """(physics step alone, step plus synergy actuation) in microseconds per step."""
+    client = new_world(0.001)
+    try:
+        twin = SoftHandTwin(client, hand)
+        for _ in range(500):  # close the hand partly first: joints away from their limits
+            twin.apply_synergy(0.4)
+            p.stepSimulation(physicsClientId=client)
+        start = time.perf_counter()
+        for _ in range(steps):
+            p.stepSimulation(physicsClientId=client)
+        bare = (time.perf_counter() - start) / steps * 1e6
+        start = time.perf_counter()
+        for _ in range(steps):
+            twin.apply_synergy(0.4)
+            p.stepSimulation(physicsClientId=client)
+        full = (time.perf_counter() - start) / steps * 1e6
+        return bare, full
+    finally:
+        close_world(client)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per run")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    hand = load_hand()
+    bare, full = zip(*(per_step_us(hand, 5000) for _ in range(args.repeats)), strict=True)
+    print(f"physics step alone:          median {statistics.median(bare):7.1f} us/step")
+    print(f"step + synergy actuation:    median {statistics.median(full):7.1f} us/step")
+    factors = []
+    for _ in range(args.repeats):
+        result = free_closure(hand, duration_s=args.seconds)
+        factors.append(result.duration_s / result.wall_time_s)
+    print(f"free closure ({args.seconds:g} s, 1 ms step, default profile): median "
+          f"{statistics.median(factors):.1f} simulated s per wall s "
+          f"(runs: {', '.join(f'{f:.1f}' for f in factors)})")
+
+
+if __name__ == "__main__":
+    main()
