@@ -138,16 +138,18 @@ def prepare_campaign(
 
     config = _campaign_config(campaign_ref, seed, strategy)
     hand = hand_record(hand_ref)
-    # the mesh is enough here (its hash does not depend on the convex parts); workers that
-    # simulate load the decomposition themselves, from the on-disk cache
-    obj = load_object(object_ref, mass_kg=mass_kg, scale=scale, decompose_convex=False)
+    factory = os.environ.get(TRIAL_FACTORY_ENV) or DEFAULT_FACTORY
+    if ":" not in factory:
+        raise InputError(f"{TRIAL_FACTORY_ENV}={factory!r}: expected 'module:callable'")
+    # The real trial needs the convex decomposition: make it here, once, so that the workers
+    # all find it in the on-disk cache instead of each computing it. A stand-in trial needs
+    # only the mesh (its hash does not depend on the convex parts).
+    obj = load_object(object_ref, mass_kg=mass_kg, scale=scale,
+                      decompose_convex=factory == DEFAULT_FACTORY)
     record = object_record(obj)
     params = campaign_params(config)
     identity = campaign_identity(record, hand.sha256, params, int(config.seed),
                                  str(config.strategy), engine_versions())
-    factory = os.environ.get(TRIAL_FACTORY_ENV) or DEFAULT_FACTORY
-    if ":" not in factory:
-        raise InputError(f"{TRIAL_FACTORY_ENV}={factory!r}: expected 'module:callable'")
     spec = TrialSpec(
         factory=factory, identity=identity, object_ref=str(object_ref), mass_kg=mass_kg,
         scale=scale, hand_ref=str(hand_ref), campaign=config,
