@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -118,6 +119,7 @@ class ArmKinematics:
             "flange": self.model.getFrameId(FLANGE_LINK),
         }
         self._reach = self._reach_model()
+        self._analytic = self._reach is not None and self._analytic_seeds_work()
 
     # ----------------------------------------------------------------- forward kinematics
     def fk(self, q: np.ndarray, frame: str = "palm") -> np.ndarray:
@@ -167,7 +169,55 @@ class ArmKinematics:
             max(L1 * L1 + L2 * L2 + 2 * L1 * L2 * math.cos(min(elbow_limit, math.pi)), 0.0)
         )
         self._shoulder = self.joint_origins(zero)[1]
+        self._arm_lengths = (L1, L2)
         return d_min, d_max, wrist_in_tool
+
+    # ----------------------------------------------------------------- analytic seeds
+    def analytic_seeds(self, T_palm: np.ndarray) -> list[np.ndarray]:
+        """Closed-form configurations with the third joint at zero (up to 8), as IK seeds.
+
+        With that joint locked the arm is a 6-axis shoulder-elbow-spherical-wrist chain: the
+        wrist centre fixes the first, second and fourth joints (two shoulder and two elbow
+        branches), the remaining rotation the wrist joints (two branches). Angles are wrapped
+        to (-pi, pi] but not clipped; a seed may lie outside the limits.
+        """
+        if self._reach is None:
+            return []
+        L1, L2 = self._arm_lengths
+        wrist = (T_palm @ self._reach[2])[:3] - self._shoulder
+        rho, h = math.hypot(wrist[0], wrist[1]), float(wrist[2])
+        c3 = (wrist @ wrist - L1 * L1 - L2 * L2) / (2.0 * L1 * L2)
+        c3 = min(1.0, max(-1.0, c3))
+        flange = self.model.frames[self.frame_ids["flange"]].placement.rotation
+        R_last = T_palm[:3, :3] @ (flange @ self.T_flange_palm[:3, :3]).T
+        seeds = []
+        base_angle = math.atan2(wrist[1], wrist[0])
+        for q1, r in ((base_angle, rho), (base_angle + math.pi, -rho)):
+            for q4 in (math.acos(c3), -math.acos(c3)):
+                phi = math.atan2(r, h) - math.atan2(L2 * math.sin(q4), L1 + L2 * math.cos(q4))
+                q = np.array([q1, -phi, 0.0, q4, 0.0, 0.0, 0.0])
+                pin.forwardKinematics(self.model, self.data, q)
+                R = self.data.oMi[4].rotation.T @ R_last  # = Rz(q5) Ry(-q6) Rz(q7)
+                beta = math.atan2(math.hypot(R[0, 2], R[1, 2]), R[2, 2])
+                alpha = math.atan2(R[1, 2], R[0, 2])
+                gamma = math.atan2(R[2, 1], -R[2, 0])
+                for q5, q6, q7 in ((alpha, -beta, gamma), (alpha + math.pi, beta, gamma + math.pi)):
+                    seed = q.copy()
+                    seed[4:] = (q5, q6, q7)
+                    seeds.append(np.mod(seed + math.pi, 2.0 * math.pi) - math.pi)
+        return seeds
+
+    def _analytic_seeds_work(self) -> bool:
+        """Keep the closed-form seeds only if they reproduce poses of this arm exactly."""
+        rng = np.random.default_rng(2)
+        for _ in range(8):
+            q = rng.uniform(0.8 * self.lower, 0.8 * self.upper)
+            q[2] = 0.0
+            T = self.fk(q)
+            errors = [pose_errors(self.fk(seed), T) for seed in self.analytic_seeds(T)]
+            if not errors or min(p + a for p, a in errors) > 1e-9:
+                return False
+        return True
 
     def reach_problem(self, T_target: np.ndarray, frame: str = "palm") -> str | None:
         """Why the pose is surely out of reach, or None when the pre-check cannot tell."""
@@ -234,6 +284,36 @@ class ArmKinematics:
             q = np.clip(q + dq, lower, upper)
         return q, pos_err, rot_err, iteration
 
+    def _seeds(
+        self,
+        T_target: np.ndarray,
+        frame: str,
+        q_start: np.ndarray,
+        extra: list[np.ndarray],
+        seed: int,
+    ) -> Iterator[np.ndarray]:
+        """Start configurations in the order tried, each within the limits.
+
+        The start itself, the caller's extra seeds, the closed-form seeds nearest the start
+        first, one neighbour of the start, then uniform random configurations (from ``seed``).
+        Later seeds are only computed when earlier ones failed.
+        """
+        lower, upper = self.lower, self.upper
+        yield np.clip(q_start, lower, upper)
+        for q in extra:
+            yield np.clip(np.asarray(q, dtype=float), lower, upper)
+        if self._analytic:
+            T_palm = T_target if frame == "palm" else T_target @ self.T_flange_palm
+            closed_form = [np.clip(q, lower, upper) for q in self.analytic_seeds(T_palm)]
+            closed_form.sort(key=lambda q: float(np.sum((q - q_start) ** 2)))
+            yield from closed_form
+        rng = np.random.default_rng(seed)
+        yield np.clip(
+            q_start + rng.normal(0.0, 0.15, q_start.shape) * (upper - lower), lower, upper
+        )
+        while True:
+            yield rng.uniform(lower, upper)
+
     def solve(
         self,
         T_target: np.ndarray,
@@ -249,8 +329,9 @@ class ArmKinematics:
     ) -> IKSolution:
         """Configuration (rad, within limits) that puts ``frame`` at ``T_target`` (base frame).
 
-        Tries ``q_start`` first, then ``extra_seeds``, then configurations near ``q_start``,
-        then random ones (from ``seed``: same inputs, same answer). Raises ``IKError``.
+        Tries ``q_start`` first, then ``extra_seeds``, then closed-form seeds nearest the
+        start, then a neighbour of the start and random configurations (from ``seed``: same
+        inputs, same answer). Raises ``IKError``.
         """
         started = time.perf_counter()
         if frame not in self.frame_ids:
@@ -264,22 +345,11 @@ class ArmKinematics:
             raise IKError("out_of_reach", problem, math.nan, math.nan, 0, None)
         fid = self.frame_ids[frame]
         target = _se3(T_target)
-        rng = np.random.default_rng(seed)
-        span = self.upper - self.lower
         best: tuple[float, np.ndarray, float, float] | None = None
-        seeds = [np.clip(q_start, self.lower, self.upper)] + [
-            np.asarray(s, dtype=float) for s in extra_seeds or []
-        ]
         iterations = 0
+        seeds = self._seeds(T_target, frame, q_start, extra_seeds or [], seed)
         for attempt in range(max_seeds):
-            if attempt < len(seeds):
-                q0 = np.clip(seeds[attempt], self.lower, self.upper)
-            elif attempt < len(seeds) + 3:
-                q0 = np.clip(
-                    q_start + rng.normal(0.0, 0.15, q_start.shape) * span, self.lower, self.upper
-                )
-            else:
-                q0 = rng.uniform(self.lower, self.upper)
+            q0 = next(seeds)
             q, pos_err, rot_err, its = self._descend(
                 q0, target, fid, max_iterations, position_tolerance_m, orientation_tolerance_rad
             )

@@ -116,3 +116,20 @@ def test_limits_that_forbid_the_pose_are_named():
 def test_bad_start_shape_is_refused(kin):
     with pytest.raises(ValueError, match="q_start"):
         kin.solve(np.eye(4), np.zeros(6))
+
+
+def test_closed_form_seeds_are_exact_solutions_including_the_original(kin):
+    arm, cell = lab()
+    rng = np.random.default_rng(8)
+    with bullet_body(arm_urdf(arm, cell.hand_mount)) as (client, body):
+        for _ in range(20):
+            q = rng.uniform(0.9 * kin.lower, 0.9 * kin.upper)
+            q[2] = 0.0  # the closed form locks the third joint
+            target = bullet_chain_pose(client, body, "palm", arm.joint_names, q)
+            seeds = kin.analytic_seeds(target)
+            assert len(seeds) == 8
+            for seed in seeds:
+                reached = bullet_chain_pose(client, body, "palm", arm.joint_names, seed)
+                position, angle = pose_errors(reached, target)
+                assert position < 1e-9 and angle < 1e-9
+            assert min(np.max(np.abs(seed - q)) for seed in seeds) < 1e-9
