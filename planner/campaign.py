@@ -671,7 +671,15 @@ def run_campaign(
             stage2_total = len(tasks2)
             todo2 = [t for t in tasks2 if t.key not in done]
             stable2 = len([t for t in db.trials(campaign_id, verdict="stable") if t.stage == 2])
-            progress.start(2, len(tasks2), len(tasks2) - len(todo2), stable2)
+            if not tasks2:
+                progress.close()
+                progress.message(
+                    "no clouds to search: no stage-1 point gave a stable grasp"
+                    if geometry.cloud_members is not None
+                    else "no clouds: this strategy runs its first stage only"
+                )
+            else:
+                progress.start(2, len(tasks2), len(tasks2) - len(todo2), stable2)
             new += _drain(db, campaign_id, spec, todo2, executor, progress, stop,
                           campaign.versions, checked)
     finally:
