@@ -54,8 +54,7 @@ def main() -> int:
     emu = None
     if args.link == "pty":
         softhand = Path(sys.executable).with_name("softhand")
-        proc = subprocess.Popen([str(softhand), "hand-emulator"], stdout=subprocess.PIPE,
-                                text=True)
+        proc = subprocess.Popen([str(softhand), "hand-emulator"], stdout=subprocess.PIPE, text=True)
         path = proc.stdout.readline().strip()
         client = SoftHandClient.serial(path, timeout_s=0.2)
     else:
@@ -78,8 +77,8 @@ def main() -> int:
             emu.stop()
     total_s = lat_ms.sum() / 1e3
     result = {
-        "link": args.link + (" (emulator in its own process)" if args.link == "pty" else
-                             " (emulator in a thread)"),
+        "link": args.link
+        + (" (emulator in its own process)" if args.link == "pty" else " (emulator in a thread)"),
         "command": args.command,
         "count": args.count,
         "round_trips_per_s": args.count / total_s,
@@ -94,8 +93,10 @@ def main() -> int:
     else:
         print(f"{result['link']}, {args.command} x {args.count}")
         print(f"  round trips/s {result['round_trips_per_s']:.0f}   (target >= 1000)")
-        print(f"  p50 {result['p50_ms']:.3f} ms   p99 {result['p99_ms']:.3f} ms   (target < 2)"
-              f"   max {result['max_ms']:.3f} ms   retries {result['retries']}")
+        print(
+            f"  p50 {result['p50_ms']:.3f} ms   p99 {result['p99_ms']:.3f} ms   (target < 2)"
+            f"   max {result['max_ms']:.3f} ms   retries {result['retries']}"
+        )
     return 0
 
 

@@ -282,15 +282,14 @@ class SoftHandClient:
     # -- activation and watchdog ------------------------------------------------------------
 
     def is_active(self) -> bool:
-        return self._transact(
-            Command.GET_ACTIVATE, parse=lambda f: bool(f.data[0] & ACTIVATE_ON)
-        )
+        return self._transact(Command.GET_ACTIVATE, parse=lambda f: bool(f.data[0] & ACTIVATE_ON))
 
     def _set_active(self, on: bool) -> None:
         with self._lock:
             for _ in range(self.attempts):
-                self._transact(Command.ACTIVATE, bytes((ACTIVATE_ON if on else ACTIVATE_OFF,)),
-                               reply=None)
+                self._transact(
+                    Command.ACTIVATE, bytes((ACTIVATE_ON if on else ACTIVATE_OFF,)), reply=None
+                )
                 if self.is_active() == on:
                     return
             raise DeviceReplyError("ACTIVATE", f"board still reports {'in' if on else ''}active")
@@ -399,22 +398,23 @@ class SoftHandClient:
             self.set_current(0)
             if not self.is_active():
                 self.activate()
-            t0 = time.monotonic()
-            next_tick = t0
-            while True:
-                t = time.monotonic() - t0
-                commanded = round(profile.current_at(t))
-                self.set_current(commanded)
-                m = self.get_currents_and_positions()
-                record.append(t, commanded, m.current_mA, m.position_ticks)
-                if t >= profile.duration_s:
-                    break
-                next_tick += period_s
-                pause = next_tick - time.monotonic()
-                if pause > 0:
-                    time.sleep(pause)
-                else:
-                    next_tick = time.monotonic()
-            if not hold:
-                self.set_current(0)
+        # Each cycle locks per transaction, so other threads (a monitor) can still read.
+        t0 = time.monotonic()
+        next_tick = t0
+        while True:
+            t = time.monotonic() - t0
+            commanded = round(profile.current_at(t))
+            self.set_current(commanded)
+            m = self.get_currents_and_positions()
+            record.append(t, commanded, m.current_mA, m.position_ticks)
+            if t >= profile.duration_s:
+                break
+            next_tick += period_s
+            pause = next_tick - time.monotonic()
+            if pause > 0:
+                time.sleep(pause)
+            else:
+                next_tick = time.monotonic()
+        if not hold:
+            self.set_current(0)
         return record

@@ -44,8 +44,9 @@ def candidate_ports(ports: Iterable[Any] | None = None) -> list[PortCandidate]:
     for p in ports:
         if is_candidate(p.vid, p.manufacturer):
             out.append(
-                PortCandidate(p.device, p.description, p.manufacturer, p.vid, p.pid,
-                              p.serial_number)
+                PortCandidate(
+                    p.device, p.description, p.manufacturer, p.vid, p.pid, p.serial_number
+                )
             )
     return sorted(out, key=lambda c: c.device)
 
@@ -64,11 +65,11 @@ def find_board(
     tried = list(ports) if ports is not None else [c.device for c in candidate_ports()]
     for port in tried:
         try:
-            with SoftHandClient.serial(port, device_id, timeout_s=timeout_s,
-                                       attempts=attempts) as client:
+            with SoftHandClient.serial(
+                port, device_id, timeout_s=timeout_s, attempts=attempts
+            ) as client:
                 client.ping()
                 return port
         except HandRuntimeError:
             continue
     raise DeviceNotFoundError(tried, device_id)
-

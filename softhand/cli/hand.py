@@ -117,8 +117,13 @@ def ping(
     sn = f"{serial_number:08x}" if serial_number is not None else None
     _emit(
         as_json,
-        {"ok": True, "where": where, "device_id": client.device_id, "serial_number": sn,
-         "round_trip_ms": rtt_ms},
+        {
+            "ok": True,
+            "where": where,
+            "device_id": client.device_id,
+            "serial_number": sn,
+            "round_trip_ms": rtt_ms,
+        },
         f"device {client.device_id} on {where} answered in {rtt_ms:.2f} ms"
         + (f" (serial {sn})" if sn else ""),
     )
@@ -327,10 +332,14 @@ def watch(
             while duration_s == 0 or time.monotonic() - t0 < duration_s:
                 m = client.get_currents_and_positions()
                 t = time.monotonic() - t0
-                row = {"t_s": round(t, 4), "position_ticks": m.position_ticks,
-                       "current_mA": m.current_mA}
-                _emit(as_json, row, f"{t:9.3f} s  {m.position_ticks:6d} ticks  "
-                                    f"{m.current_mA:6d} mA")
+                row = {
+                    "t_s": round(t, 4),
+                    "position_ticks": m.position_ticks,
+                    "current_mA": m.current_mA,
+                }
+                _emit(
+                    as_json, row, f"{t:9.3f} s  {m.position_ticks:6d} ticks  {m.current_mA:6d} mA"
+                )
                 next_t += 1.0 / rate_hz
                 time.sleep(max(0.0, next_t - time.monotonic()))
         except KeyboardInterrupt:

@@ -75,8 +75,12 @@ class FirmwareState:
 class BoardFirmware:
     """Answers requests like the board and runs the plant at 1 kHz."""
 
-    def __init__(self, settings: BoardSettings | None = None, plant: Plant | None = None,
-                 start_s: float = 0.0) -> None:
+    def __init__(
+        self,
+        settings: BoardSettings | None = None,
+        plant: Plant | None = None,
+        start_s: float = 0.0,
+    ) -> None:
         self.settings = settings or BoardSettings()
         self.plant = plant or MotorTendonPlant()
         self.command = MotorCommand()
@@ -110,8 +114,12 @@ class BoardFirmware:
     def advance(self, now_s: float) -> None:
         """Run the plant up to ``now_s`` and check the watchdog."""
         st = self.state
-        if st.watchdog_s > 0 and st.active and not st.watchdog_tripped \
-                and now_s - st.last_heard_s > st.watchdog_s:
+        if (
+            st.watchdog_s > 0
+            and st.active
+            and not st.watchdog_tripped
+            and now_s - st.last_heard_s > st.watchdog_s
+        ):
             self._trip_watchdog()
         dt = self.plant.dt_s
         due = int((now_s - self._sim_s) / dt)
@@ -232,8 +240,13 @@ class BoardFirmware:
             if cmd == Command.RESTORE_PARAMS:
                 self.restore_defaults(now_s)
             return ack()
-        if cmd in (Command.STORE_PARAMS, Command.INIT_MEM, Command.CALIBRATE,
-                   Command.HAND_CALIBRATE, Command.SET_BAUDRATE):
+        if cmd in (
+            Command.STORE_PARAMS,
+            Command.INIT_MEM,
+            Command.CALIBRATE,
+            Command.HAND_CALIBRATE,
+            Command.SET_BAUDRATE,
+        ):
             return ack()
         if cmd == Command.GET_CYCLE_TIME:
             return reply(cmd, pack_int16([round(self.plant.dt_s * 1e6)]))
@@ -292,8 +305,11 @@ class BoardFirmware:
             ParamEntry(Param.ID, "id", (st.device_id,)),
             ParamEntry(Param.CONTROL_MODE, "control mode", (int(st.mode),)),
             ParamEntry(Param.POS_LIMIT, "position limits", tuple(st.position_limits)),
-            ParamEntry(Param.POS_RESOLUTION, "resolution",
-                       (self.settings.position_resolution,) * self.settings.encoders),
+            ParamEntry(
+                Param.POS_RESOLUTION,
+                "resolution",
+                (self.settings.position_resolution,) * self.settings.encoders,
+            ),
             ParamEntry(Param.CURRENT_LIMIT, "current limit", (st.current_limit_mA,)),
         ]
 

@@ -60,8 +60,12 @@ class PositionLoop:
     Kept apart from the plant so that a twin plant can reuse the same loop.
     """
 
-    def __init__(self, kp_mA_per_tick: float = 2.0, ki_mA_per_tick_s: float = 4.0,
-                 kd_mA_s_per_tick: float = 0.05) -> None:
+    def __init__(
+        self,
+        kp_mA_per_tick: float = 2.0,
+        ki_mA_per_tick_s: float = 4.0,
+        kd_mA_s_per_tick: float = 0.05,
+    ) -> None:
         self.kp = kp_mA_per_tick
         self.ki = ki_mA_per_tick_s
         self.kd = kd_mA_s_per_tick
@@ -70,8 +74,9 @@ class PositionLoop:
     def reset(self) -> None:
         self._integral_mA = 0.0
 
-    def current_mA(self, target: float, position: float, velocity: float, limit: float,
-                   dt_s: float) -> float:
+    def current_mA(
+        self, target: float, position: float, velocity: float, limit: float, dt_s: float
+    ) -> float:
         error = target - position
         out = self.kp * error + self._integral_mA - self.kd * velocity
         if -limit < out < limit:  # integrate only when not saturated: no wind-up overshoot

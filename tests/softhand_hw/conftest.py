@@ -29,8 +29,9 @@ class Board:
     connect: Callable[..., SoftHandClient]
 
 
-def start_board(link: str, settings: BoardSettings | None = None,
-                faults: FaultSettings | None = None) -> Board:
+def start_board(
+    link: str, settings: BoardSettings | None = None, faults: FaultSettings | None = None
+) -> Board:
     settings = settings or BoardSettings()
     if link == "pty":
         from softhand_hw.emulator.pty_runner import PtyEmulator
@@ -46,8 +47,10 @@ def start_board(link: str, settings: BoardSettings | None = None,
 
     if link == "vcan0":
         if not VCAN0.exists():
-            pytest.skip("SocketCAN vcan0 does not exist here (README 'SoftHand board' says how "
-                        "to create it)")
+            pytest.skip(
+                "SocketCAN vcan0 does not exist here (README 'SoftHand board' says how "
+                "to create it)"
+            )
         channel, interface = "vcan0", "socketcan"
     else:
         channel, interface = f"softhand-{uuid.uuid4().hex}", "virtual"
@@ -72,8 +75,9 @@ def board_factory() -> Iterator[Callable[..., Board]]:
     """Start boards with chosen settings and faults; all are stopped after the test."""
     started: list[Board] = []
 
-    def make(link: str, settings: BoardSettings | None = None,
-             faults: FaultSettings | None = None) -> Board:
+    def make(
+        link: str, settings: BoardSettings | None = None, faults: FaultSettings | None = None
+    ) -> Board:
         b = start_board(link, settings, faults)
         started.append(b)
         return b

@@ -60,16 +60,37 @@ def test_close_with_current_and_with_a_profile(capsys, pty_board):
     s = run_json(capsys, "hand", "close", *port, "--current-ma", "250", "--wait-s", "0.3")
     assert s["control_mode"] == "current"
     assert s["current_mA"] == 250
-    s = run_json(capsys, "hand", "close", *port, "--profile-peak-ma", "400", "--ramp-s", "0.2",
-                 "--hold-s", "0.1")
+    s = run_json(
+        capsys,
+        "hand",
+        "close",
+        *port,
+        "--profile-peak-ma",
+        "400",
+        "--ramp-s",
+        "0.2",
+        "--hold-s",
+        "0.1",
+    )
     record = s["record"]
     assert record["commanded_mA"][-1] == 400
     assert len(record["t_s"]) == len(record["position_ticks"]) > 10
 
 
 def test_watch_streams_samples(capsys, pty_board):
-    code = main(["hand", "watch", "--port", pty_board.device_path, "--rate-hz", "50",
-                 "--duration-s", "0.2", "--json"])
+    code = main(
+        [
+            "hand",
+            "watch",
+            "--port",
+            pty_board.device_path,
+            "--rate-hz",
+            "50",
+            "--duration-s",
+            "0.2",
+            "--json",
+        ]
+    )
     lines = capsys.readouterr().out.strip().splitlines()
     assert code == 0
     rows = [json.loads(line) for line in lines]
@@ -112,7 +133,9 @@ def test_hand_emulator_prints_its_port_first_and_answers(capsys):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
         [str(SOFTHAND), "hand-emulator", "--id", "5", "--duration-s", "20"],
-        stdout=subprocess.PIPE, text=True, env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
     )
     try:
         path = proc.stdout.readline().strip()
@@ -126,11 +149,13 @@ def test_hand_emulator_prints_its_port_first_and_answers(capsys):
 
 
 def test_help_has_examples():
-    out = subprocess.run([str(SOFTHAND), "hand", "close", "--help"], capture_output=True,
-                         text=True, timeout=60)
+    out = subprocess.run(
+        [str(SOFTHAND), "hand", "close", "--help"], capture_output=True, text=True, timeout=60
+    )
     assert "Example: softhand hand close" in out.stdout
-    out = subprocess.run([str(SOFTHAND), "hand-emulator", "--help"], capture_output=True,
-                         text=True, timeout=60)
+    out = subprocess.run(
+        [str(SOFTHAND), "hand-emulator", "--help"], capture_output=True, text=True, timeout=60
+    )
     assert "Example: softhand hand-emulator" in out.stdout
 
 

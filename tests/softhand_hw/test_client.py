@@ -177,8 +177,10 @@ def test_close_with_profile_records_position_and_current(board):
     arr = record.as_arrays()
     assert len(record) > 20
     assert arr["t_s"][-1] >= profile.duration_s
-    assert all(abs(c - profile.current_at(t)) <= 1 for t, c in zip(record.t_s,
-               record.commanded_mA, strict=True))
+    assert all(
+        abs(c - profile.current_at(t)) <= 1
+        for t, c in zip(record.t_s, record.commanded_mA, strict=True)
+    )
     # the board applies what was commanded: each measured current is one of the currents
     # commanded so far (the latest its 1 ms loop has picked up), and the last is held
     c, m = record.commanded_mA, record.current_mA

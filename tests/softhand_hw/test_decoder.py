@@ -17,8 +17,9 @@ GET_MEAS_REPLY = H("3a3a 01 08 84 0001 0002 0003 84")  # 0x84 ^ 1 ^ 2 ^ 3 = 0x84
 
 
 def host_decoder(device_id=1) -> FrameDecoder:
-    return FrameDecoder(device_id=device_id, lengths=LENGTHS,
-                        long_length_commands=LONG_REPLY_COMMANDS)
+    return FrameDecoder(
+        device_id=device_id, lengths=LENGTHS, long_length_commands=LONG_REPLY_COMMANDS
+    )
 
 
 def test_one_frame_split_anywhere():
@@ -145,8 +146,9 @@ def test_a_frame_with_any_single_corrupted_byte_is_never_accepted(data):
 @given(st.data())
 def test_valid_frames_in_noise_are_all_recovered(data):
     frames = data.draw(st.lists(reply_frames(device_id=7), min_size=1, max_size=6))
-    noise = data.draw(st.lists(st.binary(max_size=60), min_size=len(frames) + 1,
-                               max_size=len(frames) + 1))
+    noise = data.draw(
+        st.lists(st.binary(max_size=60), min_size=len(frames) + 1, max_size=len(frames) + 1)
+    )
     stream = noise[0]
     for (frame, long), junk in zip(frames, noise[1:], strict=True):
         stream += encode_frame(frame, long_length=long) + junk

@@ -14,8 +14,14 @@ from softhand_hw.errors import HandInputError
 
 
 def port(device, vid=None, manufacturer=None):
-    return SimpleNamespace(device=device, description="adapter", manufacturer=manufacturer,
-                           vid=vid, pid=0x6001 if vid else None, serial_number="A1")
+    return SimpleNamespace(
+        device=device,
+        description="adapter",
+        manufacturer=manufacturer,
+        vid=vid,
+        pid=0x6001 if vid else None,
+        serial_number="A1",
+    )
 
 
 def test_candidates_are_ftdi_or_qb_robotics():

@@ -50,10 +50,14 @@ def test_inputs_are_clamped_to_the_position_limits():
     req(fw, 0, Command.SET_INPUTS, set_inputs_data(-300))
     assert fw.command.position_ticks == 0
     # new limits take effect at once
-    assert req(fw, 0, Command.GET_PARAM_LIST,
-               param_set_data(Param.POS_LIMIT, pack_param_values(Param.POS_LIMIT,
-                                                                 (100, 15000, 100, 15000)))) \
-        == [Frame(1, ACK_OK)]
+    assert req(
+        fw,
+        0,
+        Command.GET_PARAM_LIST,
+        param_set_data(
+            Param.POS_LIMIT, pack_param_values(Param.POS_LIMIT, (100, 15000, 100, 15000))
+        ),
+    ) == [Frame(1, ACK_OK)]
     req(fw, 0, Command.SET_INPUTS, set_inputs_data(18000))
     assert fw.command.position_ticks == 15000
 
@@ -117,8 +121,9 @@ def test_requests_for_another_device_are_ignored_and_broadcast_is_answered():
     assert req(fw, 0, Command.PING, device_id=4) == []
     assert req(fw, 0, Command.PING, device_id=0)[0].device_id == 3
     assert req(fw, 0, 0x77) == []  # unknown command: no answer
-    assert req(fw, 0, Command.GET_PARAM_LIST, param_set_data(Param.CONTROL_MODE, b"\x09"),
-               device_id=3) == [Frame(3, ACK_ERROR)]
+    assert req(
+        fw, 0, Command.GET_PARAM_LIST, param_set_data(Param.CONTROL_MODE, b"\x09"), device_id=3
+    ) == [Frame(3, ACK_ERROR)]
 
 
 def test_activation_starts_from_where_the_motor_is():
@@ -166,8 +171,9 @@ def settle(plant: Plant, command: MotorCommand, seconds: float) -> PlantReading:
 
 def test_current_mode_settles_where_motor_torque_meets_the_bands():
     plant = MotorTendonPlant()
-    reading = settle(plant, MotorCommand(active=True, mode=ControlMode.CURRENT, current_mA=300),
-                     5.0)
+    reading = settle(
+        plant, MotorCommand(active=True, mode=ControlMode.CURRENT, current_mA=300), 5.0
+    )
     # kt i = preload + k theta  ->  theta = (1.0 * 0.3 - 0.05) / 0.03
     expect = (0.3 - 0.05) / 0.03 * TICKS_PER_RAD
     assert reading.position_ticks == pytest.approx(expect, rel=0.01)
@@ -176,8 +182,9 @@ def test_current_mode_settles_where_motor_torque_meets_the_bands():
 
 def test_an_object_stops_the_fingers():
     plant = MotorTendonPlant(contact_ticks=6000, contact_stiffness_Nm_per_rad=1.0)
-    reading = settle(plant, MotorCommand(active=True, mode=ControlMode.CURRENT,
-                                         current_mA=1000), 5.0)
+    reading = settle(
+        plant, MotorCommand(active=True, mode=ControlMode.CURRENT, current_mA=1000), 5.0
+    )
     theta_c = 6000 / TICKS_PER_RAD
     # kt i = preload + k theta + kc (theta - theta_c)
     theta = (1.0 - 0.05 + 1.0 * theta_c) / (0.03 + 1.0)
@@ -205,7 +212,8 @@ def test_an_inactive_motor_lets_the_bands_open_the_hand():
 
 def test_travel_ends_at_the_mechanical_stop():
     plant = MotorTendonPlant(travel_ticks=16000)
-    reading = settle(plant, MotorCommand(active=True, mode=ControlMode.CURRENT,
-                                         current_mA=1500), 3.0)
+    reading = settle(
+        plant, MotorCommand(active=True, mode=ControlMode.CURRENT, current_mA=1500), 3.0
+    )
     assert reading.position_ticks == pytest.approx(16000)
     assert math.isfinite(reading.velocity_ticks_s)

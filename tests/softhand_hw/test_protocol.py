@@ -40,8 +40,10 @@ HAND_WRITTEN = [
     # GET_PARAM_LIST setting the control mode (list position 4 + 1 = 5) to current (2)
     (Frame(1, Command.GET_PARAM_LIST, H("0005 02")), H("3a3a 01 05 0c 0005 02 0b")),
     # reply: currents 250, 0; positions 12000 (0x2ee0), 0, 0: 0x86^0xfa^0x2e^0xe0 = 0xb2
-    (Frame(1, Command.GET_CURR_AND_MEAS, H("00fa 0000 2ee0 0000 0000")),
-     H("3a3a 01 0c 86 00fa 0000 2ee0 0000 0000 b2")),
+    (
+        Frame(1, Command.GET_CURR_AND_MEAS, H("00fa 0000 2ee0 0000 0000")),
+        H("3a3a 01 0c 86 00fa 0000 2ee0 0000 0000 b2"),
+    ),
     # reply: ACK_OK
     (Frame(1, ACK_OK), H("3a3a 01 02 01 01")),
     # reply: PING with serial number 5af70001: 0x5a ^ 0xf7 ^ 0x01 = 0xac
@@ -134,4 +136,7 @@ def test_control_mode_codes_are_the_published_ones():
     assert [m.value for m in ControlMode] == [0, 1, 2, 3, 4, 5]
     assert ControlMode.CURRENT == 2
     assert (Command.GET_CURR_AND_MEAS, Command.SET_INPUTS_ACK, Command.GET_CYCLE_TIME) == (
-        134, 147, 150)
+        134,
+        147,
+        150,
+    )
