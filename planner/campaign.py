@@ -649,8 +649,12 @@ def run_campaign(
     *,
     progress: Progress | None = None,
     stop: StopFlag | None = None,
+    first_stage_only: bool = False,
 ) -> CampaignSummary:
-    """Run (or resume) a campaign whose row exists: stage 1, then the clouds."""
+    """Run (or resume) a campaign whose row exists: stage 1, then the clouds.
+
+    ``first_stage_only`` stops after stage 1 (a survey); a later run adds the clouds.
+    """
     progress = progress or SilentProgress()
     stop = stop or StopFlag()
     campaign = next(c for c in db.campaigns() if c.id == campaign_id)
@@ -666,7 +670,7 @@ def run_campaign(
         progress.start(1, len(tasks1), len(tasks1) - len(todo1), stable1)
         new += _drain(db, campaign_id, spec, todo1, executor, progress, stop,
                       campaign.versions, checked)
-        if not stop.requested:
+        if not stop.requested and not first_stage_only:
             tasks2 = stage2_tasks(geometry, stage1_centers(db, campaign_id))
             stage2_total = len(tasks2)
             todo2 = [t for t in tasks2 if t.key not in done]
@@ -684,7 +688,7 @@ def run_campaign(
                           campaign.versions, checked)
     finally:
         progress.close()
-    complete = not stop.requested
+    complete = not stop.requested and not first_stage_only
     if complete:
         db.finish_campaign(campaign_id)
     return CampaignSummary(

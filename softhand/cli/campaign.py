@@ -40,6 +40,9 @@ def plan(
         float | None, typer.Option("--mass-kg", help="object mass (required for mesh files)")
     ] = None,
     scale: Annotated[float, typer.Option(help="scale factor of a mesh file")] = 1.0,
+    first_stage_only: Annotated[
+        bool, typer.Option("--first-stage-only", help="stop after stage 1 (clouds later)")
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
 ) -> None:
     """Run, or resume, a grasp-affordance campaign and print its Tables I and II.
@@ -85,7 +88,7 @@ def plan(
             try:
                 summary = run_campaign(
                     store, row.id, inputs.geometry, inputs.spec, executor,
-                    progress=progress, stop=stop,
+                    progress=progress, stop=stop, first_stage_only=first_stage_only,
                 )
             except KeyboardInterrupt:  # the second Ctrl-C: stop now, keep what is stored
                 executor.abort()

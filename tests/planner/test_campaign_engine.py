@@ -203,3 +203,16 @@ def test_poses_are_stored_exactly(tmp_path):
         run_campaign(db, cid, g, fake_spec(), InlineExecutor())
         for t in db.trials(cid):
             assert np.array_equal(np.array(t.T_O_P), g.poses(t.point_index)[t.roll_index])
+
+
+def test_first_stage_only_then_the_clouds_gives_the_full_campaign(tmp_path):
+    g = sphere_geometry()
+    with GraspDB(tmp_path / "g.sqlite") as db:
+        cid = open_campaign(db)
+        survey = run_campaign(db, cid, g, fake_spec(), InlineExecutor(), first_stage_only=True)
+        assert not survey.complete and survey.stage2_total is None
+        assert {k.split(":")[0] for k in db.done_task_keys(cid)} == {"s1"}
+        assert db.campaigns()[0].finished_at is None
+        full = run_campaign(db, cid, g, fake_spec(), InlineExecutor())
+        assert full.complete and set(rows_by_key(db, cid)) == expected_keys(g)
+        assert full.trials_new == len(expected_keys(g)) - survey.trials_total
