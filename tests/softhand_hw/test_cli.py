@@ -163,3 +163,11 @@ def test_hand_emulator_on_a_missing_can_interface_fails_with_exit_1(capsys):
     assert main(["hand-emulator", "--can", "x", "--interface", "no-such-interface"]) == 1
     assert "cannot open CAN channel" in capsys.readouterr().err
     assert main(["hand-emulator", "--watchdog-action", "explode"]) == 2
+
+
+def test_without_a_port_the_candidates_are_pinged(capsys, monkeypatch):
+    import softhand_hw.discovery as discovery
+
+    monkeypatch.setattr(discovery, "candidate_ports", lambda ports=None: [])
+    assert main(["hand", "ping"]) == 1
+    assert "did not answer on any port (tried: none found)" in capsys.readouterr().err

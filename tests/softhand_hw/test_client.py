@@ -235,3 +235,12 @@ def test_can_traffic_is_logged_candump_style(tmp_path, board_factory):
     lines = log.read_text().splitlines()
     assert any(" 201#0100" in line for line in lines)  # PING request
     assert any(" 301#" in line for line in lines)  # its reply
+
+
+def test_unacknowledged_inputs_for_older_firmware(board):
+    fw = board.emulator.firmware
+    with board.connect(acked_inputs=False) as client:
+        client.activate()
+        client.set_position(4321)  # SET_INPUTS: no reply to wait for
+        assert wait_until(lambda: fw.state.inputs == (4321, 0))
+        assert client.get_inputs() == (4321, 0)
