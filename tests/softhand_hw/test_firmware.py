@@ -217,3 +217,43 @@ def test_travel_ends_at_the_mechanical_stop():
     )
     assert reading.position_ticks == pytest.approx(16000)
     assert math.isfinite(reading.velocity_ticks_s)
+
+
+class ScriptedPlant(Plant):
+    """A stand-in for the twin: reports what it is told and remembers its commands."""
+
+    def __init__(self) -> None:
+        self.commands: list[tuple[bool, int, float, float]] = []
+
+    def reset(self, position_ticks: float = 0.0) -> None:
+        self.commands.clear()
+
+    def step(self, command: MotorCommand) -> PlantReading:
+        self.commands.append(
+            (command.active, command.mode, command.position_ticks, command.current_mA)
+        )
+        return PlantReading(1234.0, 56.0, 0.0)
+
+
+def test_a_plugged_in_plant_drives_the_measurements():
+    from softhand_hw.client import SoftHandClient
+
+    plant = ScriptedPlant()
+    emu = PtyEmulator(plant=plant).start()
+    try:
+        with SoftHandClient.serial(emu.device_path, timeout_s=0.1) as client:
+            client.set_control_mode(ControlMode.CURRENT)
+            client.set_current(222)
+            client.activate()
+            deadline = time.monotonic() + 2.0
+            while (
+                time.monotonic() < deadline
+                and (True, ControlMode.CURRENT, 0.0, 222.0) not in plant.commands
+            ):
+                time.sleep(0.01)
+            m = client.get_currents_and_positions()
+    finally:
+        emu.stop()
+    assert (True, ControlMode.CURRENT, 0.0, 222.0) in plant.commands
+    assert m.currents_mA == (56, 0)
+    assert m.positions_ticks == (1234, 0, 0)
