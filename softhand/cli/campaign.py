@@ -212,10 +212,18 @@ def grasps_list(
                    f"{g['cloud_stable']:>8}  {ci:>5}  {nf:>6}  {pos}  {normal}")
 
 
+def _help(command: Any) -> str:
+    """The docstring with each paragraph on one line, so the terminal's width wraps it."""
+    import inspect
+
+    paragraphs = inspect.cleandoc(command.__doc__ or "").split("\n\n")
+    return "\n\n".join(" ".join(p.split()) for p in paragraphs)
+
+
 def register(app: typer.Typer) -> None:
     """Add ``plan``, ``report`` and ``grasps list`` to the ``softhand`` app."""
-    app.command("plan")(plan)
-    app.command("report")(report)
+    app.command("plan", help=_help(plan))(plan)
+    app.command("report", help=_help(report))(report)
     grasps = typer.Typer(help="Stored grasps.", no_args_is_help=True)
-    grasps.command("list")(grasps_list)
+    grasps.command("list", help=_help(grasps_list))(grasps_list)
     app.add_typer(grasps, name="grasps")
