@@ -169,3 +169,26 @@ def test_center_of_mass_and_inertia_are_physical(objects):
     # Symmetric bodies have their centre of mass on the axis; the cup's leans to its handle.
     assert abs(objects[1]["plate"].center_of_mass_m[0]) < 1e-6
     assert objects[1]["cup"].center_of_mass_m[0] > 1e-3
+
+
+def test_cli_list_and_show_json(objects, monkeypatch, capsys):
+    import json
+
+    from softhand.cli import main
+
+    cache, loaded = objects
+    monkeypatch.setenv("SOFTHAND_CACHE", str(cache))
+    assert main(["objects", "list", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["name"] for r in rows] == PRESETS
+    assert main(["objects", "show", "cup", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    cup = loaded["cup"]
+    assert info["convex_parts"] == len(cup.convex_parts)
+    assert info["watertight"] is True
+    assert info["mass_kg"] == cup.mass_kg
+    assert info["volume_m3"] == pytest.approx(cup.volume_m3)
+    assert info["dimensions_m"] == pytest.approx(list(cup.dimensions_m))
+    assert info["mesh_sha256"] == cup.mesh_sha256
+    assert main(["objects", "show", "cup"]) == 0
+    assert "convex parts" in capsys.readouterr().out
