@@ -106,3 +106,17 @@ def test_find_board_names_every_port_it_tried(board_factory):
         find_board(1, [dead.emulator.device_path, missing], timeout_s=0.02)
     assert info.value.ports_tried == [dead.emulator.device_path, missing]
     assert missing in str(info.value)
+
+
+def test_a_bus_shut_down_mid_command_raises_disconnected(board_factory):
+    b = board_factory("virtual", faults=FaultSettings(silent=True))
+    with b.connect(timeout_s=0.3, attempts=3) as client:
+        timer = threading.Timer(0.05, client.backend.bus.shutdown)
+        timer.start()
+        t0 = time.monotonic()
+        with pytest.raises(HandDisconnectedError) as info:
+            client.get_position()
+        elapsed = time.monotonic() - t0
+        timer.join()
+    assert info.value.command == "GET_MEASUREMENTS"
+    assert elapsed < 0.6  # at the latest when the attempt in flight ends, not after all three
