@@ -29,6 +29,7 @@ from softhand.config.hand import HandConfig
 
 PENETRATION_TOLERANCE_M = 0.001  # a start pose deeper in the object than this is infeasible
 SUPPORT_HALF_THICKNESS_M = 0.01
+REST_JOINT_SPEED_RAD_S = 0.05  # early stop: joints count as still below this speed (contact jitter)
 
 
 class TrialObjectLike(Protocol):
@@ -129,7 +130,6 @@ class TrialRunner:
         """One attempt with the palm at ``T_O_P`` (4x4, palm frame in the object frame)."""
         start = time.perf_counter()
         timing = self.campaign.trial
-        early = self.campaign.early_stop
         dt = timing.time_step_s
         client = new_world(dt)
         try:
@@ -146,29 +146,23 @@ class TrialRunner:
                     f"by {depth * 1000:.1f} mm at {link}",
                     wall_time_s=time.perf_counter() - start)
             start_pos = np.array(p.getBasePositionAndOrientation(obj, physicsClientId=client)[0])
-            phase1 = round(timing.phase1_s / dt)
-            total = phase1 + round(timing.phase2_s / dt)
             every = max(1, round(record_every_s / dt))
-            check = max(1, round(early.check_period_s / dt))
-            profile = self.hand.closing_profile
             steps = 0
-            ended_early = False
-            drop_start_z = start_pos[2]
-            for k in range(total):
-                if k == phase1:
+            endings = []
+            for phase, duration_s in ((1, timing.phase1_s), (2, timing.phase2_s)):
+                if phase == 2:
                     p.removeBody(support, physicsClientId=client)
                     support = -1
-                    drop_start_z = p.getBasePositionAndOrientation(
-                        obj, physicsClientId=client)[0][2]
-                twin.apply_synergy(profile.eta_at(k * dt))
-                p.stepSimulation(physicsClientId=client)
-                steps += 1
-                if record is not None and k % every == 0:
-                    record(self._frame(client, twin, obj, (k + 1) * dt, support >= 0))
-                if (early.enabled and k >= phase1 and (k - phase1) % check == 0
-                        and self._surely_dropped(client, twin, obj, drop_start_z)):
-                    ended_early = True
+                emit = None if record is None else (
+                    lambda now, present=support >= 0: record(
+                        self._frame(client, twin, obj, now, present)))
+                steps, ending = self._run_phase(client, twin, obj, steps,
+                                                round(duration_s / dt), phase == 2, emit, every)
+                endings.append(ending)
+                if ending == "dropped":
                     break
+            dropped = endings[-1] == "dropped"
+            ended_early = any(e != "full" for e in endings)
             q = twin.joint_angles()
             if not np.all(np.isfinite(q)):
                 return TrialOutcome(Verdict.ERROR, None, None, reason="non-finite joint angles",
@@ -179,7 +173,7 @@ class TrialRunner:
             gap = self._hand_distance(client, twin, obj)
             contacts = self._contacts(client, twin, obj)
             in_hand = gap <= timing.in_hand_distance_m
-            stable = (not ended_early) and in_hand and speed < timing.speed_tolerance_mps
+            stable = not dropped and in_hand and speed < timing.speed_tolerance_mps
             if stable:
                 reason = ""
             elif not in_hand:
@@ -205,6 +199,41 @@ class TrialRunner:
         finally:
             close_world(client)
 
+    def _run_phase(self, client: int, twin: SoftHandTwin, obj: int, steps: int, n_steps: int,
+                   support_gone: bool, emit: Callable[[float], None] | None, every: int
+                   ) -> tuple[int, str]:
+        """Step one phase; returns the step count and how it ended: full, rest or dropped.
+
+        With early stop on, a phase ends once the closing torque is constant and hand and
+        object have been at rest for ``settle_window_s`` (an equilibrium the rest of the phase
+        would only prolong), and phase 2 ends once the object has surely dropped.
+        """
+        dt = self.campaign.trial.time_step_s
+        early = self.campaign.early_stop
+        check = max(1, round(early.check_period_s / dt))
+        profile = self.hand.closing_profile
+        profile_end_s = profile.time_s[-1]
+        drop_start_z = p.getBasePositionAndOrientation(obj, physicsClientId=client)[0][2]
+        rest_since: float | None = None
+        for j in range(n_steps):
+            twin.apply_synergy(profile.eta_at(steps * dt))
+            p.stepSimulation(physicsClientId=client)
+            steps += 1
+            now = steps * dt
+            if emit is not None and steps % every == 0:
+                emit(now)
+            if not early.enabled or j % check or now < profile_end_s:
+                continue
+            if support_gone and self._surely_dropped(client, twin, obj, drop_start_z):
+                return steps, "dropped"
+            if not self._at_rest(client, twin, obj):
+                rest_since = None
+            elif rest_since is None:
+                rest_since = now
+            elif now - rest_since >= early.settle_window_s - 1e-9:
+                return steps, "rest"
+        return steps, "full"
+
     # --- measurements ---------------------------------------------------------------------
 
     def _deepest_penetration(self, client: int, twin: SoftHandTwin, obj: int) -> tuple[float, str]:
@@ -218,6 +247,16 @@ class TrialRunner:
         reach = self.campaign.trial.in_hand_distance_m * 5.0
         points = p.getClosestPoints(twin.body, obj, reach, physicsClientId=client)
         return min((float(c[8]) for c in points), default=float("inf"))
+
+    def _at_rest(self, client: int, twin: SoftHandTwin, obj: int) -> bool:
+        """Hand joints and object (nearly) still: the object below a fifth of the verdict's
+        speed tolerance, joints and object rotation below contact jitter."""
+        if float(np.abs(twin.half_state()[1]).max()) > REST_JOINT_SPEED_RAD_S:
+            return False
+        linear, angular = p.getBaseVelocity(obj, physicsClientId=client)
+        limit = 0.2 * self.campaign.trial.speed_tolerance_mps
+        return bool(np.linalg.norm(linear) < limit
+                    and np.linalg.norm(angular) < REST_JOINT_SPEED_RAD_S)
 
     def _surely_dropped(self, client: int, twin: SoftHandTwin, obj: int, z0: float) -> bool:
         """Certain failure: fallen far, touching nothing, out of reach and still falling."""
