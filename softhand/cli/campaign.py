@@ -53,7 +53,13 @@ def plan(
 
     Example: softhand plan cup --campaign quick --workers 2
     """
-    from planner.campaign import StopFlag, TerminalProgress, make_executor, run_campaign
+    from planner.campaign import (
+        StopFlag,
+        TerminalProgress,
+        engine_versions,
+        make_executor,
+        run_campaign,
+    )
     from planner.campaign_setup import prepare_campaign
     from planner.grasp_db import GraspDB
     from planner.report import campaign_reports, format_tables, report_json
@@ -66,8 +72,6 @@ def plan(
         object_ref, campaign_ref=campaign, seed=seed, strategy=strategy, hand_ref=hand,
         mass_kg=mass_kg, scale=scale,
     )
-    from planner.campaign import engine_versions
-
     with GraspDB(db) as store:
         row, created = store.open_campaign(
             inputs.object_record, inputs.hand_record, name=inputs.name, strategy=inputs.strategy,
