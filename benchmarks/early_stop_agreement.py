@@ -1,0 +1,68 @@
+"""Do trials ended early agree with full-length ones? Runs the same poses both ways.
+
+Run: .venv/bin/python benchmarks/early_stop_agreement.py [--objects cup pot] [--attempts 200]
+Takes the paper campaign's first-stage poses in order (infeasible starts are skipped: they are
+never stepped either way) until ``--attempts`` feasible poses have run both ways, and prints
+how often the verdicts agree and the time saved. It asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import sim_twin  # noqa: F401  (quiet PyBullet import)
+from planner.objects import load_object
+from planner.poses import campaign_points, point_poses
+from sim_twin.outcome import Verdict
+from sim_twin.trial import TrialRunner
+from softhand.config.campaign import load_campaign
+from softhand.config.hand import load_hand
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", nargs="+", default=["cup", "pot", "colander", "plate"])
+    parser.add_argument("--attempts", type=int, default=200, help="feasible attempts in all")
+    args = parser.parse_args()
+    full_campaign = load_campaign("paper")
+    early_campaign = full_campaign.model_copy(update={
+        "early_stop": full_campaign.early_stop.model_copy(update={"enabled": True})})
+    hand = load_hand()
+    per_object = -(-args.attempts // len(args.objects))
+    total = agree = 0
+    time_full = time_early = 0.0
+    disagreements = []
+    for name in args.objects:
+        obj = load_object(name)
+        points = campaign_points(obj.mesh, full_campaign)
+        done = 0
+        with TrialRunner(hand, obj, full_campaign) as full, \
+                TrialRunner(hand, obj, early_campaign) as early:
+            for index in points.stage1:
+                for roll, pose in enumerate(point_poses(points, index, full_campaign)):
+                    if done >= per_object:
+                        break
+                    a = full.run(pose)
+                    if a.verdict is Verdict.INFEASIBLE:
+                        continue
+                    b = early.run(pose)
+                    done += 1
+                    total += 1
+                    time_full += a.wall_time_s
+                    time_early += b.wall_time_s
+                    if a.verdict == b.verdict:
+                        agree += 1
+                    else:
+                        disagreements.append((name, int(index), roll, a.verdict.value,
+                                              b.verdict.value))
+        print(f"{name}: {done} feasible attempts compared", flush=True)
+    print(f"verdicts agree on {agree} of {total} attempts ({100.0 * agree / max(total, 1):.1f} %)")
+    print(f"wall time: full {time_full:.1f} s, early {time_early:.1f} s "
+          f"({time_full / max(time_early, 1e-9):.2f}x faster)")
+    for name, index, roll, full_verdict, early_verdict in disagreements:
+        print(f"  disagreement: object {name} point {index} roll {roll}: "
+              f"full {full_verdict}, early {early_verdict}")
+
+
+if __name__ == "__main__":
+    main()
