@@ -133,3 +133,64 @@ class FaultProxy:
                 else:
                     self.client_datagrams.append(data)
                     self._forward(TO_CONTROLLER, data)
+
+
+class ScriptedFaults:
+    """A plan that does nothing until ``arm()``, then applies faults at offsets from there."""
+
+    def __init__(self) -> None:
+        self.start: dict[str, int] | None = None
+        self.script: dict[tuple[str, int], Fault] = {}
+        self.sustained: dict[str, tuple[int, Fault]] = {}
+        self.probability: dict[str, tuple[float, Fault]] = {}
+        self._rng = None
+
+    def arm(
+        self,
+        proxy: FaultProxy,
+        script: dict[tuple[str, int], Fault] | None = None,
+        sustained: dict[str, tuple[int, Fault]] | None = None,
+        random_loss: dict[str, float] | None = None,
+        seed: int = 0,
+    ) -> None:
+        import random
+
+        self.script = script or {}
+        self.sustained = sustained or {}
+        self.probability = {d: (p, DROP) for d, p in (random_loss or {}).items()}
+        self._rng = random.Random(seed)
+        self.start = dict(proxy.counts)
+
+    def __call__(self, direction: str, index: int) -> Fault:
+        if self.start is None:
+            return PASS
+        offset = index - self.start[direction]
+        if (direction, offset) in self.script:
+            return self.script[(direction, offset)]
+        if direction in self.sustained and offset >= self.sustained[direction][0]:
+            return self.sustained[direction][1]
+        if direction in self.probability and self._rng.random() < self.probability[direction][0]:
+            return self.probability[direction][1]
+        return PASS
+
+
+class RandomFaults:
+    """Each datagram independently: drop, duplicate, hold (reorder), delay, or pass; seeded."""
+
+    def __init__(self, seed: int, rates: dict[str, dict[str, float]], delay_s: float) -> None:
+        import random
+
+        self._rng = random.Random(seed)
+        self.rates = rates  # direction -> {action: probability}
+        self.delay_s = delay_s
+        self.enabled = False
+
+    def __call__(self, direction: str, index: int) -> Fault:
+        if not self.enabled:
+            return PASS
+        r = self._rng.random()
+        for action, p in self.rates.get(direction, {}).items():
+            if r < p:
+                return Fault(action, delay_s=self.delay_s)
+            r -= p
+        return PASS
