@@ -178,9 +178,13 @@ class CollisionChecker:
         self.close()
 
     def set_configuration(self, q: np.ndarray) -> None:
-        p, cid = self._p, self.client
-        for index, value in zip(self.joint_index, q, strict=True):
-            p.resetJointState(self.robot, index, float(value), physicsClientId=cid)
+        # one call for all joints: per-joint resets redo the forward kinematics each time
+        self._p.resetJointStatesMultiDof(
+            self.robot,
+            self.joint_index,
+            targetValues=[[float(v)] for v in q],
+            physicsClientId=self.client,
+        )
 
     def closest(self, q: np.ndarray, obstacle: str, links: set[int]) -> tuple[str, float] | None:
         """The checked link nearest to ``obstacle`` within the clearance at ``q``, or None."""

@@ -8,13 +8,23 @@ straight up along the cell's +z. Each segment is limit-checked where it is plann
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
-from planner.collision import CollisionChecker
-from planner.ik import ArmKinematics, IKSolution
-from planner.trajectory import JointLimits, Segment, plan_cartesian_line, plan_joint_motion
+from planner.collision import CollisionChecker, CollisionError
+from planner.ik import ArmKinematics, IKError, IKSolution
+from planner.motion_errors import MotionError
+from planner.trajectory import (
+    JointLimits,
+    LimitViolationError,
+    Segment,
+    TrajectoryError,
+    check_limits,
+    plan_cartesian_line,
+    plan_joint_motion,
+)
 from softhand.config.cell import CellConfig
 
 
@@ -28,6 +38,7 @@ class GraspMotion:
     pre_grasp: IKSolution
     T_B_P_grasp: np.ndarray
     collision_checked: bool
+    pre_grasp_attempts: int = 1  # pre-grasp configurations tried until this one passed
 
     @property
     def segments(self) -> list[Segment]:
@@ -54,7 +65,8 @@ class GraspMotion:
             "cycle_s": self.transfer.cycle_s,
             "peak_joint_speed_rad_s": peak.tolist(),
             "segments": segments,
-            "pre_grasp_q_rad": self.pre_grasp.q.tolist(),
+            "pre_grasp_q_rad": self.transfer.q[-1].tolist(),
+            "pre_grasp_attempts": self.pre_grasp_attempts,
             "grasp_q_rad": self.approach.q[-1].tolist(),
             "lift_q_rad": self.lift.q[-1].tolist(),
             "checks": {
@@ -71,21 +83,95 @@ def pre_grasp_pose(T_B_P: np.ndarray, distance_m: float) -> np.ndarray:
     return T
 
 
+def pre_grasp_candidates(
+    kin: ArmKinematics, T_pre: np.ndarray, q_start: np.ndarray, count: int
+) -> Iterator[IKSolution]:
+    """Distinct IK solutions of the pre-grasp pose, the one nearest the start first.
+
+    After the solution from the start come those from each closed-form seed (nearest the start
+    first); solutions within 0.1 rad of one already given are skipped. The first IK failure
+    propagates (a pose out of reach stays out of reach).
+    """
+    first = kin.solve(T_pre, q_start)
+    yield first
+    given = [first.q]
+    seeds = sorted(kin.analytic_seeds(T_pre), key=lambda q: float(np.sum((q - q_start) ** 2)))
+    for seed in seeds:
+        if len(given) >= count:
+            return
+        try:
+            solution = kin.solve(T_pre, np.clip(seed, kin.lower, kin.upper), max_seeds=1)
+        except IKError:
+            continue
+        if all(np.max(np.abs(solution.q - q)) > 0.1 for q in given):
+            given.append(solution.q)
+            yield solution
+
+
 def plan_grasp_motion(
     kin: ArmKinematics,
     cell: CellConfig,
     T_B_P_grasp: np.ndarray,
     q_start: np.ndarray,
     checker: CollisionChecker | None = None,
+    alternatives: int = 8,
 ) -> GraspMotion:
-    """Plan, limit-check and (with ``checker``) collision-check the motion for one grasp."""
+    """Plan, limit-check and (with ``checker``) collision-check the motion for one grasp.
+
+    The pre-grasp configuration nearest the start is tried first, straight from the start and
+    then through a point ``motion.via_height_m`` above the pre-grasp (joint motion there, a
+    straight line down). If a motion breaks a limit, loses its line or collides, up to
+    ``alternatives`` other IK solutions of the pre-grasp are tried in turn. If none works, the
+    first failure is raised (with ``attempts`` set on it).
+    """
+    T_grasp = np.asarray(T_B_P_grasp, dtype=float)
+    T_pre = pre_grasp_pose(T_grasp, cell.motion.approach_distance_m)
+    q_start = np.asarray(q_start, dtype=float)
+    first_error: MotionError | None = None
+    attempts = 0
+    for pre in pre_grasp_candidates(kin, T_pre, q_start, 1 + alternatives):
+        if checker is not None:
+            try:  # a pre-grasp configuration that touches something is no candidate at all
+                checker.check_segment(Segment("pre_grasp", pre.q[None, :], cell.motion.cycle_s))
+            except CollisionError as exc:
+                attempts += 1
+                first_error = first_error or exc
+                continue
+        # straight to the pre-grasp, else through a point above it and straight down
+        for via_height in (None, cell.motion.via_height_m):
+            attempts += 1
+            try:
+                motion = _plan_from(kin, cell, T_grasp, q_start, pre, via_height, checker)
+            except (TrajectoryError, LimitViolationError, CollisionError, IKError) as exc:
+                first_error = first_error or exc
+                if getattr(exc, "segment", "transfer") != "transfer":
+                    break  # approach and lift do not depend on the way to the pre-grasp
+                continue
+            motion.pre_grasp_attempts = attempts
+            return motion
+    assert first_error is not None
+    first_error.attempts = attempts
+    raise first_error
+
+
+def _plan_from(
+    kin: ArmKinematics,
+    cell: CellConfig,
+    T_grasp: np.ndarray,
+    q_start: np.ndarray,
+    pre: IKSolution,
+    via_height_m: float | None,
+    checker: CollisionChecker | None,
+) -> GraspMotion:
+    """The three segments from one pre-grasp configuration, each checked once planned."""
+
+    def checked(segment: Segment) -> Segment:
+        if checker is not None:
+            checker.check_segment(segment)
+        return segment
+
     settings = cell.motion
     limits = JointLimits.from_arm(kin.arm)
-    T_grasp = np.asarray(T_B_P_grasp, dtype=float)
-    pre = kin.solve(pre_grasp_pose(T_grasp, settings.approach_distance_m), q_start)
-    transfer = plan_joint_motion(
-        q_start, pre.q, limits, settings.cycle_s, settings.joint_limit_scale, name="transfer"
-    )
     line = {
         "limits": limits,
         "speed_m_s": settings.cartesian_speed_m_s,
@@ -94,16 +180,37 @@ def plan_grasp_motion(
         "cycle_s": settings.cycle_s,
         "limit_scale": settings.joint_limit_scale,
     }
-    reached = kin.fk(pre.q)
-    approach = plan_cartesian_line(
-        kin, pre.q, T_grasp[:3, 3] - reached[:3, 3], name="approach", **line
-    )
+    joint = {"cycle_s": settings.cycle_s, "limit_scale": settings.joint_limit_scale}
     up_in_base = np.linalg.inv(cell.T_W_B())[:3, :3] @ np.array([0.0, 0.0, 1.0])
-    lift = plan_cartesian_line(
-        kin, approach.q[-1], settings.lift_height_m * up_in_base, name="lift", **line
+    if via_height_m is None:
+        transfer = checked(plan_joint_motion(q_start, pre.q, limits, name="transfer", **joint))
+        q_pre = pre.q
+    else:
+        T_via = kin.fk(pre.q)
+        T_via[:3, 3] += via_height_m * up_in_base
+        via = kin.solve(T_via, pre.q)
+        to_via = plan_joint_motion(q_start, via.q, limits, name="transfer", **joint)
+        down = plan_cartesian_line(
+            kin, via.q, kin.fk(pre.q)[:3, 3] - T_via[:3, 3], name="transfer", **line
+        )
+        # both parts rest where they meet, so one array holds them
+        transfer = Segment(
+            "transfer",
+            np.vstack([to_via.q, down.q[1:]]),
+            settings.cycle_s,
+            to_via.plan_time_s,
+            {"via_height_m": via_height_m},
+        )
+        check_limits(transfer, limits)
+        checked(transfer)
+        q_pre = down.q[-1]
+    reached = kin.fk(q_pre)
+    approach = checked(
+        plan_cartesian_line(kin, q_pre, T_grasp[:3, 3] - reached[:3, 3], name="approach", **line)
     )
-    motion = GraspMotion(transfer, approach, lift, pre, T_grasp, checker is not None)
-    if checker is not None:
-        for segment in motion.segments:
-            checker.check_segment(segment)
-    return motion
+    lift = checked(
+        plan_cartesian_line(
+            kin, approach.q[-1], settings.lift_height_m * up_in_base, name="lift", **line
+        )
+    )
+    return GraspMotion(transfer, approach, lift, pre, T_grasp, checker is not None)

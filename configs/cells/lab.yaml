@@ -50,6 +50,7 @@ motion:
   joint_limit_scale: 0.95
   approach_distance_m: 0.10
   lift_height_m: 0.10
+  via_height_m: 0.15
   cartesian_speed_m_s: 0.10
   cartesian_acceleration_m_s2: 0.5
   cartesian_jerk_m_s3: 5.0

@@ -257,7 +257,7 @@ def motion(
         plan = plan_grasp_motion(kin, cell_cfg, T_B_P, start, checker)
     except MotionError as exc:
         extra = exc.diagnostics() if hasattr(exc, "diagnostics") else {}
-        for key in ("segment", "sample", "joint", "link", "obstacle", "quantity"):
+        for key in ("segment", "sample", "joint", "link", "obstacle", "quantity", "attempts"):
             if hasattr(exc, key):
                 extra[key] = getattr(exc, key)
         _fail_json(as_json, exc, extra)

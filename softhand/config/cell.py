@@ -144,6 +144,7 @@ class MotionSettings(StrictModel):
     joint_limit_scale: Annotated[float, Field(gt=0, le=1)] = 0.95  # planned fraction of v/a/j
     approach_distance_m: Positive = 0.10  # pre-grasp back-off along -z of the palm
     lift_height_m: Positive = 0.10  # lift along the cell's +z after the grasp
+    via_height_m: Positive = 0.15  # detour above the pre-grasp when the direct transfer collides
     cartesian_speed_m_s: Positive = 0.10
     cartesian_acceleration_m_s2: Positive = 0.5
     cartesian_jerk_m_s3: Positive = 5.0

@@ -75,3 +75,36 @@ def test_grasp_motion_passes_both_checks(scene):
         kin, cell, _top_grasp(cell, 0.105), np.array(cell.home_q_rad), checker
     )
     assert motion.summary()["checks"] == {"joint_limits": "passed", "collision": "passed"}
+
+
+def test_a_transfer_through_the_object_takes_the_detour_above_the_pre_grasp(scene):
+    arm, cell, kin, checker = scene
+    # start with the palm low beside the cup: the direct joint motion sweeps through the cup
+    start_pose = np.eye(4)
+    start_pose[:3, :3] = np.diag([-1.0, 1.0, -1.0])
+    start_pose[:3, 3] = [0.7, 0.1, 0.1]
+    q_start = kin.solve(start_pose, np.array(cell.home_q_rad)).q
+    checker.check_segment(Segment("transfer", q_start[None, :], CYCLE))  # the start is clear
+    motion = plan_grasp_motion(kin, cell, _top_grasp(cell, 0.105), q_start, checker)
+    direct = plan_joint_motion(q_start, motion.pre_grasp.q, JointLimits.from_arm(arm), CYCLE)
+    with pytest.raises(CollisionError):
+        checker.check_segment(direct)
+    assert motion.transfer.info["via_height_m"] == cell.motion.via_height_m
+    assert motion.pre_grasp_attempts == 2
+    heights = [kin.fk(q)[2, 3] for q in motion.transfer.q[::20]]
+    pre_height = kin.fk(motion.transfer.q[-1])[2, 3]
+    assert max(heights) > pre_height + cell.motion.via_height_m - 1e-6
+    np.testing.assert_array_equal(motion.transfer.q[0], q_start)
+
+
+def test_when_every_pre_grasp_collides_the_first_failure_is_raised(scene):
+    _, cell, kin, checker = scene
+    # palm facing the cup's side 6 cm above the table, fingers horizontal: the wrist meets the
+    # table whichever way the arm reaches there
+    T_O_P = np.eye(4)
+    T_O_P[:3, :3] = np.array([[0, 0, 1], [0, -1, 0], [1, 0, 0]]).T
+    T_O_P[:3, 3] = [-0.05, 0.0, 0.06]
+    with pytest.raises(CollisionError) as caught:
+        plan_grasp_motion(kin, cell, cell.T_B_O("cup") @ T_O_P, np.array(cell.home_q_rad), checker)
+    assert caught.value.segment == "pre_grasp" and caught.value.obstacle == "table"
+    assert caught.value.attempts > 1
