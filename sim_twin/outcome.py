@@ -34,7 +34,7 @@ class TrialOutcome:
     net_force_N: float | None  # eq. 5; None when never stepped
     final_q_rad: dict[str, float] = field(default_factory=dict)
     contacts: list[Contact] = field(default_factory=list)
-    object_displacement_m: float | None = None
+    object_displacement_m: float | None = None  # of its centre of mass, start to end
     object_final_speed_mps: float | None = None
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0

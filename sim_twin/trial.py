@@ -48,7 +48,7 @@ class TrialFrame:
     """A sample of the attempt for replay (world frame = object frame at the start)."""
 
     time_s: float
-    object_pose: tuple[np.ndarray, np.ndarray]
+    object_pose: tuple[np.ndarray, np.ndarray]  # of the object frame O
     link_poses: dict[str, tuple[np.ndarray, np.ndarray]]
     contacts: list[Contact]
     support_present: bool
@@ -123,6 +123,21 @@ class TrialRunner:
         p.changeDynamics(body, -1, lateralFriction=self.obj.friction, physicsClientId=client)
         return body
 
+    def build_scene(self, T_O_P: np.ndarray) -> tuple[int, SoftHandTwin, int, int]:
+        """A new world with the object on its support and the hand at ``T_O_P``.
+
+        Returns (client, twin, object body, support body); the caller closes the client.
+        Collision detection has run once, so contacts of the start pose can be read.
+        """
+        client = new_world(self.campaign.trial.time_step_s)
+        obj = self._add_object(client)
+        support = self._add_support(client)
+        twin = SoftHandTwin(client, self.hand, _pose_to_pybullet(T_O_P))
+        for link in twin.link_index.values():  # the support touches the object only
+            p.setCollisionFilterPair(support, twin.body, -1, link, 0, physicsClientId=client)
+        p.performCollisionDetection(physicsClientId=client)
+        return client, twin, obj, support
+
     # --- the attempt ----------------------------------------------------------------------
 
     def run(self, T_O_P: np.ndarray, record: Callable[[TrialFrame], None] | None = None,
@@ -131,14 +146,8 @@ class TrialRunner:
         start = time.perf_counter()
         timing = self.campaign.trial
         dt = timing.time_step_s
-        client = new_world(dt)
+        client, twin, obj, support = self.build_scene(T_O_P)
         try:
-            obj = self._add_object(client)
-            support = self._add_support(client)
-            twin = SoftHandTwin(client, self.hand, _pose_to_pybullet(T_O_P))
-            for link in twin.link_index.values():  # the support touches the object only
-                p.setCollisionFilterPair(support, twin.body, -1, link, 0, physicsClientId=client)
-            p.performCollisionDetection(physicsClientId=client)
             depth, link = self._deepest_penetration(client, twin, obj)
             if depth > PENETRATION_TOLERANCE_M:
                 return TrialOutcome(
@@ -273,9 +282,17 @@ class TrialRunner:
 
     def _frame(self, client: int, twin: SoftHandTwin, obj: int, t: float,
                support_present: bool) -> TrialFrame:
-        pos, quat = p.getBasePositionAndOrientation(obj, physicsClientId=client)
-        return TrialFrame(t, (np.array(pos), np.array(quat)), twin.link_poses(),
+        return TrialFrame(t, object_frame_pose(client, obj), twin.link_poses(),
                           self._contacts(client, twin, obj), support_present)
+
+
+def object_frame_pose(client: int, obj: int) -> tuple[np.ndarray, np.ndarray]:
+    """World pose of the object frame O; PyBullet reports the pose of the inertial frame."""
+    com_pos, com_quat = p.getBasePositionAndOrientation(obj, physicsClientId=client)
+    local_pos, local_quat = p.getDynamicsInfo(obj, -1, physicsClientId=client)[3:5]
+    inv_pos, inv_quat = p.invertTransform(local_pos, local_quat)
+    pos, quat = p.multiplyTransforms(com_pos, com_quat, inv_pos, inv_quat)
+    return np.array(pos), np.array(quat)
 
 
 def contacts_force_vectors(client: int, twin: SoftHandTwin, obj: int) -> np.ndarray:

@@ -127,3 +127,24 @@ def test_cli_trial_refuses_bad_input(capsys, tmp_path):
     assert "point index" in capsys.readouterr().err
     assert main(["trial", "cup", "--pose", "0", "0", "0.1", "0", "0", "0", "3"]) == 2
     assert "unit length" in capsys.readouterr().err
+
+
+def test_support_touches_the_object_but_never_the_hand(runner):
+    """Palm pushed 2 cm into the support beside the cup: no hand-support contact at all."""
+    import pybullet as p
+
+    from sim_twin.trial import object_frame_pose
+    from sim_twin.world import close_world
+
+    pose = palm_pose([0.12, 0.0, -0.02], [0, 0, 1], [0, 1, 0])
+    client, twin, obj, support = runner.build_scene(pose)
+    try:
+        for _ in range(200):
+            twin.apply_synergy(0.5)
+            p.stepSimulation(physicsClientId=client)
+        assert not p.getContactPoints(twin.body, support, physicsClientId=client)
+        assert p.getContactPoints(obj, support, physicsClientId=client)
+        resting = object_frame_pose(client, obj)[0]
+        assert abs(resting[2]) < 0.002  # the cup sits on the support, it does not sink
+    finally:
+        close_world(client)
