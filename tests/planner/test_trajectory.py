@@ -167,3 +167,17 @@ def test_grasp_motion_reaches_the_grasp_and_lifts(setup):
     summary = motion.summary()
     assert summary["samples"] == sum(len(s.q) for s in motion.segments)
     assert summary["checks"]["collision"] == "skipped"
+
+
+def test_the_fri_drivers_own_check_accepts_the_grasp_motion(setup):
+    from arm_driver.safety import JointLimits as DriverLimits
+    from arm_driver.safety import validate_trajectory
+
+    arm, cell, kin, _ = setup
+    T_O_P = np.eye(4)
+    T_O_P[:3, :3] = np.diag([-1.0, 1.0, -1.0])  # palm down, fingers +y
+    T_O_P[:3, 3] = [0.0, 0.0, 0.105]
+    motion = plan_grasp_motion(kin, cell, cell.T_B_O("cup") @ T_O_P, np.array(cell.home_q_rad))
+    limits = DriverLimits.from_arm(arm)
+    validate_trajectory(motion.to_grasp(), limits, cell.motion.cycle_s, motion.transfer.q[0])
+    validate_trajectory(motion.lift.q, limits, cell.motion.cycle_s, motion.approach.q[-1])
