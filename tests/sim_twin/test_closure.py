@@ -40,6 +40,13 @@ def test_constant_eta_without_gravity_reaches_the_analytic_steady_state(hand, et
         assert at_limit.sum() >= 12
 
 
+def test_a_two_millisecond_step_is_stable_too(hand):
+    result = free_closure(hand, duration_s=3.0, eta_Nm=0.6, gravity=False, time_step_s=0.002)
+    final = np.array([result.final_q[n] for n in hand.joint_names])
+    assert np.abs(final - analytic_steady_state(hand, 0.6)).max() < 0.01
+    assert result.max_half_gap_rad <= 0.02
+
+
 def test_free_closure_with_the_default_profile(hand):
     result = free_closure(hand, duration_s=5.0)
     assert result.max_half_gap_rad <= 0.02
