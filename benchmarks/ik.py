@@ -4,7 +4,7 @@ IK: random reachable palm poses (forward kinematics of random configurations wit
 limits), each solved from another random configuration: success rate, errors, solve time.
 Then poses out of reach, which must be reported as such. ruckig: the joint plan alone (the
 time-optimal calculation) and the whole joint segment (sampling at 1 ms plus the limit check),
-and one 10 cm Cartesian line.
+one 10 cm Cartesian line, and the whole motion of one grasp with and without collision checks.
 
 Run on a quiet machine (CPU times are printed too, for a shared one); it prints figures, it does
 not pass or fail:
@@ -131,6 +131,32 @@ def bench_line(kin: ArmKinematics, limits: JointLimits, q_home: np.ndarray) -> N
     )
 
 
+def bench_grasp_motion(kin: ArmKinematics, arm, cell) -> None:
+    from planner.collision import CollisionChecker
+    from planner.motion import plan_grasp_motion
+
+    T_O_P = np.eye(4)
+    T_O_P[:3, :3] = np.diag([-1.0, 1.0, -1.0])  # palm down 5 mm above the cup, fingers +y
+    T_O_P[:3, 3] = [0.0, 0.0, 0.105]
+    T_B_P = cell.T_B_O("cup") @ T_O_P
+    q_home = np.array(cell.home_q_rad)
+    for label, with_checks in (("without", False), ("with", True)):
+        times = []
+        for _ in range(3):
+            started = time.perf_counter()
+            if with_checks:
+                with CollisionChecker(arm, cell, "cup") as checker:
+                    motion = plan_grasp_motion(kin, cell, T_B_P, q_home, checker)
+            else:
+                motion = plan_grasp_motion(kin, cell, T_B_P, q_home)
+            times.append(time.perf_counter() - started)
+        samples = sum(len(s.q) for s in motion.segments)
+        print(
+            f"grasp motion (cup, top grasp, {samples} samples) {label} collision checks: "
+            f"{_ms(times)}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--poses", type=int, default=10_000, help="reachable poses to solve")
@@ -148,6 +174,8 @@ def main() -> None:
     bench_unreachable(kin, args.unreachable, rng)
     bench_ruckig(kin, limits, args.plans, rng)
     bench_line(kin, limits, np.array(cell.home_q_rad))
+    if "cup" in cell.objects:
+        bench_grasp_motion(kin, arm, cell)
 
 
 if __name__ == "__main__":
