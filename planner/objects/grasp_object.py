@@ -72,6 +72,17 @@ class GraspObject:
         """Uniform density implied by mass and volume."""
         return self.mass_kg / self.volume_m3
 
+    def principal_inertia(self) -> tuple[np.ndarray, np.ndarray]:
+        """Principal moments (kg m^2, ascending) and axes (columns, a right-handed rotation in O).
+
+        What a physics engine wants: the inertial frame at the centre of mass, turned by the
+        rotation, with a diagonal tensor of the moments.
+        """
+        moments, axes = np.linalg.eigh(self.inertia_kg_m2)
+        if np.linalg.det(axes) < 0:
+            axes[:, 2] = -axes[:, 2]
+        return moments, axes
+
     def summary(self) -> dict[str, Any]:
         """JSON-ready description (what ``softhand objects show --json`` prints)."""
         return {

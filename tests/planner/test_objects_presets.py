@@ -192,3 +192,56 @@ def test_cli_list_and_show_json(objects, monkeypatch, capsys):
     assert info["mesh_sha256"] == cup.mesh_sha256
     assert main(["objects", "show", "cup"]) == 0
     assert "convex parts" in capsys.readouterr().out
+
+
+def test_principal_inertia_rebuilds_the_tensor(objects):
+    for obj in objects[1].values():
+        moments, axes = obj.principal_inertia()
+        assert np.linalg.det(axes) == pytest.approx(1.0)
+        np.testing.assert_allclose(axes @ np.diag(moments) @ axes.T, obj.inertia_kg_m2,
+                                   atol=1e-12)
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_convex_parts_rest_upright_on_a_table_in_pybullet(objects, name, tmp_path):
+    """The collision parts, mass and inertia make a body that settles upright at z = 0."""
+    import pybullet as pb
+    from scipy.spatial.transform import Rotation
+
+    obj = objects[1][name]
+    files = []
+    for i, part in enumerate(obj.convex_parts):
+        path = tmp_path / f"part{i}.obj"
+        trimesh.Trimesh(part).convex_hull.export(path)
+        files.append(str(path))
+    moments, axes = obj.principal_inertia()
+    client = pb.connect(pb.DIRECT)
+    try:
+        pb.setGravity(0, 0, -9.81, physicsClientId=client)
+        pb.setTimeStep(0.001, physicsClientId=client)
+        plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=client)
+        pb.createMultiBody(0, plane, physicsClientId=client)
+        shapes = pb.createCollisionShapeArray(
+            [pb.GEOM_MESH] * len(files), fileNames=files, meshScales=[[1, 1, 1]] * len(files),
+            physicsClientId=client,
+        )
+        body = pb.createMultiBody(
+            obj.mass_kg, shapes, basePosition=[0, 0, 0.003],
+            baseInertialFramePosition=list(obj.center_of_mass_m),
+            baseInertialFrameOrientation=Rotation.from_matrix(axes).as_quat().tolist(),
+            physicsClientId=client,
+        )
+        pb.changeDynamics(body, -1, localInertiaDiagonal=moments.tolist(), lateralFriction=0.5,
+                          physicsClientId=client)
+        for _ in range(1000):
+            pb.stepSimulation(physicsClientId=client)
+        velocity, spin = pb.getBaseVelocity(body, physicsClientId=client)
+        position, orientation = pb.getBasePositionAndOrientation(body, physicsClientId=client)
+    finally:
+        pb.disconnect(client)
+    tilt = (Rotation.from_quat(orientation) * Rotation.from_matrix(axes).inv()).magnitude()
+    assert np.degrees(tilt) < 1.0
+    # Resting on its base: the centre of mass (the base position) back at its height in O, up to
+    # PyBullet's collision margin.
+    assert abs(position[2] - obj.center_of_mass_m[2]) < 0.002
+    assert np.linalg.norm(velocity) < 1e-3 and np.linalg.norm(spin) < 1e-2
