@@ -1,9 +1,10 @@
 """The arm motion for one grasp: transfer to the pre-grasp, straight approach, straight lift.
 
-The pre-grasp pose backs the palm off along its own normal (-z of P) by the cell's approach
-distance; the approach runs straight in to the grasp pose; after the hand closes, the lift runs
-straight up along the cell's +z. Each segment is limit-checked where it is planned and, with a
-``CollisionChecker``, checked against the table and the object before it is returned.
+The pre-grasp pose backs the palm off against the approach direction (by default along its own
+normal, -z of P) by the cell's approach distance; the approach runs straight in to the grasp
+pose; after the hand closes, the lift runs straight along the cell's lift direction (+z). Each
+segment is limit-checked where it is planned and, with a ``CollisionChecker``, checked against
+the table and the object before it is returned.
 """
 
 from __future__ import annotations
@@ -76,10 +77,17 @@ class GraspMotion:
         }
 
 
-def pre_grasp_pose(T_B_P: np.ndarray, distance_m: float) -> np.ndarray:
-    """The grasp pose backed off by ``distance_m`` against the palm normal (+z of P)."""
+def pre_grasp_pose(
+    T_B_P: np.ndarray, distance_m: float, direction_P: np.ndarray | None = None
+) -> np.ndarray:
+    """The grasp pose backed off by ``distance_m`` against the approach direction.
+
+    ``direction_P`` is the way the palm travels on the approach, in the palm frame (default +z,
+    along the palm normal); the orientation is the grasp's.
+    """
     T = np.array(T_B_P, dtype=float)
-    T[:3, 3] = T[:3, 3] - distance_m * T[:3, 2]
+    d = np.array([0.0, 0.0, 1.0]) if direction_P is None else np.asarray(direction_P, dtype=float)
+    T[:3, 3] = T[:3, 3] - distance_m * (T[:3, :3] @ (d / np.linalg.norm(d)))
     return T
 
 
@@ -125,7 +133,9 @@ def plan_grasp_motion(
     first failure is raised (with ``attempts`` set on it).
     """
     T_grasp = np.asarray(T_B_P_grasp, dtype=float)
-    T_pre = pre_grasp_pose(T_grasp, cell.motion.approach_distance_m)
+    T_pre = pre_grasp_pose(
+        T_grasp, cell.motion.approach_distance_m, np.asarray(cell.motion.approach_direction_P)
+    )
     q_start = np.asarray(q_start, dtype=float)
     first_error: MotionError | None = None
     attempts = 0
@@ -181,7 +191,10 @@ def _plan_from(
         "limit_scale": settings.joint_limit_scale,
     }
     joint = {"cycle_s": settings.cycle_s, "limit_scale": settings.joint_limit_scale}
-    up_in_base = np.linalg.inv(cell.T_W_B())[:3, :3] @ np.array([0.0, 0.0, 1.0])
+    R_B_W = np.linalg.inv(cell.T_W_B())[:3, :3]
+    up_in_base = R_B_W @ np.array([0.0, 0.0, 1.0])
+    lift_dir = R_B_W @ np.asarray(settings.lift_direction_W, dtype=float)
+    lift_in_base = lift_dir / np.linalg.norm(lift_dir)
     if via_height_m is None:
         transfer = checked(plan_joint_motion(q_start, pre.q, limits, name="transfer", **joint))
         q_pre = pre.q
@@ -210,7 +223,7 @@ def _plan_from(
     )
     lift = checked(
         plan_cartesian_line(
-            kin, approach.q[-1], settings.lift_height_m * up_in_base, name="lift", **line
+            kin, approach.q[-1], settings.lift_height_m * lift_in_base, name="lift", **line
         )
     )
     return GraspMotion(transfer, approach, lift, pre, T_grasp, checker is not None)

@@ -49,7 +49,9 @@ motion:
   cycle_s: 0.001
   joint_limit_scale: 0.95
   approach_distance_m: 0.10
+  approach_direction_P: [0.0, 0.0, 1.0]   # the palm moves along its normal into the grasp
   lift_height_m: 0.10
+  lift_direction_W: [0.0, 0.0, 1.0]       # straight up
   via_height_m: 0.15
   cartesian_speed_m_s: 0.10
   cartesian_acceleration_m_s2: 0.5

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from softhand.config.loading import StrictModel, config_path, load_model
 
@@ -140,10 +140,20 @@ class HandMount(StrictModel):
 class MotionSettings(StrictModel):
     """Motion limits and distances the cell allows (speeds in the robot base frame)."""
 
+    @model_validator(mode="after")
+    def _directions_nonzero(self) -> MotionSettings:
+        for name in ("approach_direction_P", "lift_direction_W"):
+            if math.hypot(*getattr(self, name)) < 1e-9:
+                raise ValueError(f"{name} must not be the zero vector")
+        return self
+
     cycle_s: Positive = 0.001  # FRI cycle the trajectory is sampled at
     joint_limit_scale: Annotated[float, Field(gt=0, le=1)] = 0.95  # planned fraction of v/a/j
-    approach_distance_m: Positive = 0.10  # pre-grasp back-off along -z of the palm
-    lift_height_m: Positive = 0.10  # lift along the cell's +z after the grasp
+    approach_distance_m: Positive = 0.10  # length of the straight approach into the grasp
+    # direction the palm travels on the approach, in the palm frame P (+z: along its normal)
+    approach_direction_P: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0])
+    lift_height_m: Positive = 0.10  # length of the straight lift after the grasp
+    lift_direction_W: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0])  # in the cell frame
     via_height_m: Positive = 0.15  # detour above the pre-grasp when the direct transfer collides
     cartesian_speed_m_s: Positive = 0.10
     cartesian_acceleration_m_s2: Positive = 0.5

@@ -181,3 +181,30 @@ def test_the_fri_drivers_own_check_accepts_the_grasp_motion(setup):
     limits = DriverLimits.from_arm(arm)
     validate_trajectory(motion.to_grasp(), limits, cell.motion.cycle_s, motion.transfer.q[0])
     validate_trajectory(motion.lift.q, limits, cell.motion.cycle_s, motion.approach.q[-1])
+
+
+def test_approach_and_lift_follow_the_configured_directions(setup):
+    _, cell, kin, _ = setup
+    settings = cell.motion.model_copy(
+        update={"approach_direction_P": [0.0, 1.0, 1.0], "lift_direction_W": [1.0, 0.0, 1.0]}
+    )
+    tilted = cell.model_copy(update={"motion": settings})
+    T_O_P = np.eye(4)
+    T_O_P[:3, :3] = np.diag([-1.0, 1.0, -1.0])
+    T_O_P[:3, 3] = [0.0, 0.0, 0.105]
+    T_grasp = tilted.T_B_O("cup") @ T_O_P
+    motion = plan_grasp_motion(kin, tilted, T_grasp, np.array(cell.home_q_rad))
+    start = kin.fk(motion.approach.q[0])[:3, 3]
+    # P's (0, 1, 1) is (0, 1, -1) in the base frame for this palm-down grasp
+    travel = T_grasp[:3, 3] - start
+    np.testing.assert_allclose(travel, 0.1 * np.array([0, 1, -1]) / np.sqrt(2), atol=1e-6)
+    lifted = kin.fk(motion.lift.q[-1])[:3, 3] - T_grasp[:3, 3]
+    np.testing.assert_allclose(lifted, 0.1 * np.array([1, 0, 1]) / np.sqrt(2), atol=1e-6)
+
+
+def test_a_zero_direction_is_refused_at_load():
+    from softhand.config.cell import MotionSettings
+    from softhand.config.loading import ConfigError, validate
+
+    with pytest.raises(ConfigError, match="lift_direction_W"):
+        validate(MotionSettings, {"lift_direction_W": [0.0, 0.0, 0.0]}, "cell.yaml")
