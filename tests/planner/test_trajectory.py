@@ -208,3 +208,17 @@ def test_a_zero_direction_is_refused_at_load():
 
     with pytest.raises(ConfigError, match="lift_direction_W"):
         validate(MotionSettings, {"lift_direction_W": [0.0, 0.0, 0.0]}, "cell.yaml")
+
+
+def test_limit_check_catches_a_segment_that_ends_moving(setup):
+    _, _, _, limits = setup
+    # a6 speeds up at 5 rad/s^2 (within its limit) to 0.05 rad/s and the samples end there:
+    # the driver holds the last sample, a stop within one cycle, 50 rad/s^2
+    speed = np.minimum(np.arange(20) * 0.005, 0.05)
+    q = _still(20)
+    q[:, 6] = np.cumsum(speed) * CYCLE
+    with pytest.raises(LimitViolationError) as caught:
+        check_limits(Segment("test", q, CYCLE), limits)
+    error = caught.value
+    assert (error.sample, error.joint, error.quantity) == (19, "a6", "acceleration")
+    assert error.value == pytest.approx(-50.0)
