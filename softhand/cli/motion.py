@@ -88,10 +88,10 @@ def urdf(
         Path | None, typer.Option(help="write to this file instead of stdout")
     ] = None,
 ) -> None:
-    """Print the arm's URDF (base to flange), generated from configs/arm/ and the cell.
+    """Print the arm's URDF (base to flange), generated from configs/arm/.
 
-    With --with-hand the coupler, clamp, hand base and the hand follow the flange, the hand
-    rooted at the palm frame P.
+    With --with-hand the coupler, clamp, hand base and the hand of the cell
+    follow the flange, the hand rooted at the palm frame P.
 
     Example: softhand arm urdf --with-hand > lwr4_softhand.urdf
     """
@@ -131,8 +131,9 @@ def ik(
 ) -> None:
     """Solve inverse kinematics for a palm (or flange) pose in the robot base frame.
 
-    Starts from --seed-q (or the cell's home), respects the joint limits, and fails with the
-    reason (out of reach, joint limits, not converged) rather than returning a bad answer.
+    Starts from --seed-q (or the cell's home), respects the joint limits, and
+    fails with the reason (out of reach, joint limits, not converged) rather
+    than returning a bad answer.
 
     Example: softhand ik --pose 0.6 0 0.3 0 1 0 0 --json
     """
@@ -226,8 +227,9 @@ def motion(
 ) -> None:
     """Plan the arm motion for a grasp: transfer to the pre-grasp, approach, lift.
 
-    The object pose comes from the cell config. Every segment is sampled at the FRI cycle and
-    checked against the joint limits and (unless --no-collision) the table and the object.
+    The object pose comes from the cell config. Every segment is sampled at the
+    FRI cycle and checked against the joint limits and (unless --no-collision)
+    against the table and the object.
 
     Example: softhand motion cup --pose 0 0 0.105 0 1 0 0 --json
     """
