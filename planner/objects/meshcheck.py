@@ -73,7 +73,8 @@ def read_mesh_file(path: Path) -> trimesh.Trimesh:
 
 def check_extent(mesh: trimesh.Trimesh, source: str | Path) -> None:
     """Refuse a mesh whose largest extent is outside [MIN_EXTENT_M, MAX_EXTENT_M]."""
-    extent = float(np.max(mesh.extents))
+    used = np.asarray(mesh.vertices)[np.unique(np.asarray(mesh.faces))]  # stray points ignored
+    extent = float(np.max(used.max(axis=0) - used.min(axis=0)))
     if extent < MIN_EXTENT_M:
         raise AbsurdSizeError(
             source,

@@ -233,3 +233,10 @@ def test_cli_show_exits_2_with_one_line_naming_the_file(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert str(path) in err and "mass_kg" in err and len(err.splitlines()) == 1
     assert main(["objects", "show", str(tmp_path / "missing.stl"), "--mass-kg", "1"]) == 2
+
+
+def test_stray_unused_vertices_do_not_count_towards_the_size(tmp_path):
+    v, f = _box()
+    v = np.vstack([v, [50.0, 0.0, 0.0]])  # an unreferenced point 50 m away
+    obj = _load(_write(tmp_path, "stray.ply", v, f))
+    np.testing.assert_allclose(obj.dimensions_m, BOX_M, atol=1e-6)
