@@ -37,7 +37,7 @@ def test_exact_parts_deviate_by_nothing():
 def test_a_part_sticking_out_3mm_is_measured_as_3mm():
     box = trimesh.creation.box(BOX_M)
     half = np.array(BOX_M) / 2
-    grown = _box_corners(-half, half + [0.003, 0.0, 0.0])
+    grown = _box_corners(-half, half + np.array([0.003, 0.0, 0.0]))
     outside, uncovered = measure_deviation(box, [grown], samples=4000)
     assert outside == pytest.approx(0.003, abs=1e-4)
     assert uncovered < 1e-9  # the box is inside the grown part
@@ -46,7 +46,7 @@ def test_a_part_sticking_out_3mm_is_measured_as_3mm():
 def test_a_part_missing_2mm_is_measured_both_ways():
     box = trimesh.creation.box(BOX_M)
     half = np.array(BOX_M) / 2
-    shrunk = _box_corners(-half, half - [0.002, 0.0, 0.0])
+    shrunk = _box_corners(-half, half - np.array([0.002, 0.0, 0.0]))
     outside, uncovered = measure_deviation(box, [shrunk], samples=4000)
     assert uncovered == pytest.approx(0.002, abs=1e-4)
     assert outside == pytest.approx(0.002, abs=1e-4)

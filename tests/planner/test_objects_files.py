@@ -240,3 +240,19 @@ def test_stray_unused_vertices_do_not_count_towards_the_size(tmp_path):
     v = np.vstack([v, [50.0, 0.0, 0.0]])  # an unreferenced point 50 m away
     obj = _load(_write(tmp_path, "stray.ply", v, f))
     np.testing.assert_allclose(obj.dimensions_m, BOX_M, atol=1e-6)
+
+
+def test_cli_show_reports_a_repaired_file(tmp_path, monkeypatch, capsys):
+    import json
+
+    monkeypatch.setenv("SOFTHAND_CACHE", str(tmp_path / "cache"))
+    v, f = _sphere()
+    f = f.copy()
+    f[::4] = f[::4, ::-1]
+    path = _write(tmp_path, "ball.ply", v, f)
+    assert main(["objects", "show", str(path), "--mass-kg", "0.2", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["source_kind"] == "file" and info["watertight"] is True
+    assert info["convex_parts"] == 1  # a sphere is convex: its hull
+    assert any("flipped" in r for r in info["repairs"])
+    assert info["mass_kg"] == 0.2
