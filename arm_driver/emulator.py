@@ -66,6 +66,11 @@ class EmulatorSettings:
     initial_position_rad: tuple[float, ...] | None = None  # default: all zeros (clipped)
     trace_capacity: int = 0  # cycles of applied commands kept for inspection (tests)
     first_sequence: int = 0  # sendSeqCount before the first packet (counters may start anywhere)
+    # How long to wait for an answer before it counts as missing. None: one period, like the
+    # real controller. Longer: the cycle stretches for a slow remote instead of missing, which
+    # a real controller never does; it is for slow plants (a simulated twin) and for tests on
+    # a loaded machine. The period stays the step the limits are checked against.
+    answer_timeout_s: float | None = None
 
     def __post_init__(self) -> None:
         if not 0.001 <= self.period_s <= 0.1 + 1e-12:
@@ -272,6 +277,7 @@ class ControllerEmulator:
     def run(self, duration_s: float | None = None) -> None:
         """Run cycles until ``stop()`` (or for ``duration_s``); blocking."""
         period = self.settings.period_s
+        grace = max(0.0, (self.settings.answer_timeout_s or period) - period)
         start = time.perf_counter()
         deadline = start + period
         end = None if duration_s is None else start + duration_s
@@ -280,11 +286,14 @@ class ControllerEmulator:
                 break
             self._apply_open_request()
             sent_at = self._send_measurement() if self.state != InterfaceState.OFF else None
-            answered, latency = self._collect_answers(deadline, sent_at)
+            answered, latency = self._collect_answers(deadline, deadline + grace, sent_at)
             with self._lock:
                 self._end_cycle(answered, latency, sent_at is not None)
-            deadline += period
             now = time.perf_counter()
+            if grace and now > deadline:  # waited for a slow remote: the cycle stretched
+                deadline = now + period
+                continue
+            deadline += period
             if now > deadline:  # we overran a whole cycle: resynchronise rather than burst
                 self.overruns += 1
                 deadline = now + period
@@ -348,8 +357,13 @@ class ControllerEmulator:
             self.sock.sendto(m.buffer, self.remote)
         return sent_ns
 
-    def _collect_answers(self, deadline: float, sent_at: int | None) -> tuple[bool, float]:
-        """Read datagrams until the deadline; the first valid answer to this cycle counts."""
+    def _collect_answers(
+        self, deadline: float, answer_deadline: float, sent_at: int | None
+    ) -> tuple[bool, float]:
+        """Read datagrams until the deadline; the first valid answer to this cycle counts.
+
+        Without an answer, waiting goes on until ``answer_deadline`` (``answer_timeout_s``).
+        """
         answered = False
         latency = 0.0
         c = self.cmd
@@ -382,7 +396,7 @@ class ControllerEmulator:
                 self._request = int(c.krl_int[KRL_REQUEST_INDEX])
                 self._mode = int(c.krl_int[KRL_MODE_INDEX])
                 self._flags = int(c.cmd_flags[0])
-            remaining = deadline - time.perf_counter()
+            remaining = (deadline if answered else answer_deadline) - time.perf_counter()
             if remaining <= 0:
                 break
             select.select([self.sock], [], [], remaining)

@@ -69,6 +69,15 @@ def arm_emulator(
             "--entry-cycles", min=1, help="Packets at PERFECT quality before command mode."
         ),
     ] = 100,
+    answer_timeout_ms: Annotated[
+        float | None,
+        typer.Option(
+            "--answer-timeout-ms",
+            min=1.0,
+            help="Wait this long for an answer before counting a miss (default: one period; "
+            "longer stretches the cycle, unlike a real controller: for slow plants).",
+        ),
+    ] = None,
     duration_s: Annotated[
         float | None, typer.Option("--duration-s", min=0.0, help="Stop after this long.")
     ] = None,
@@ -98,7 +107,11 @@ def arm_emulator(
     remote_addr = parse_address(remote, "--remote")
     bind_addr = parse_address(bind, "--bind")
     config = load_arm(arm)
-    settings = EmulatorSettings(period_s=period_ms / 1000.0, entry_cycles=entry_cycles)
+    settings = EmulatorSettings(
+        period_s=period_ms / 1000.0,
+        entry_cycles=entry_cycles,
+        answer_timeout_s=None if answer_timeout_ms is None else answer_timeout_ms / 1000.0,
+    )
     emulator = ControllerEmulator(remote_addr, settings, arm=config, bind=bind_addr)
     stop = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())

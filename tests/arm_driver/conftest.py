@@ -1,7 +1,10 @@
 """Fixtures: a client and a simulated controller on loopback, optionally through a fault proxy.
 
-Periods of a few milliseconds keep the folder fast and tolerant of a shared 2-core machine;
-nothing here asserts a timing.
+Nothing here asserts a timing. The machine is shared and loaded, and client, controller and
+proxy share one interpreter, so the test controller waits up to ``ANSWER_TIMEOUT_S`` for an
+answer (the cycle stretches instead of counting a miss) and grades latency leniently: a miss
+in these tests is a datagram the proxy really dropped or delayed, not a scheduling stall.
+The quality arithmetic itself is tested exactly in test_fri_quality.py.
 """
 
 from __future__ import annotations
@@ -15,9 +18,12 @@ from fri_faultproxy import FaultPlan, FaultProxy
 
 from arm_driver.client import Arm, ClientSettings
 from arm_driver.emulator import ControllerEmulator, EmulatorSettings
+from arm_driver.quality import QualityThresholds
 
 PERIOD_S = 0.004
 ENTRY_CYCLES = 20
+ANSWER_TIMEOUT_S = 0.05
+LENIENT = QualityThresholds(perfect_latency=20.0, perfect_jitter=40.0, ok_latency=40.0)
 
 
 @pytest.fixture(autouse=True, scope="session")
@@ -66,10 +72,8 @@ def make_rig() -> Iterator:
         if plan is not None:
             proxy = FaultProxy(address, plan).start()
             remote = proxy.controller_side
-        settings = emulator or EmulatorSettings(
-            period_s=PERIOD_S, entry_cycles=ENTRY_CYCLES, trace_capacity=30000
-        )
-        emu = ControllerEmulator(remote, settings).start(open_fri=open_fri)
+        settings_ = emulator or settings()
+        emu = ControllerEmulator(remote, settings_).start(open_fri=open_fri)
         rig = Rig(arm, emu, proxy)
         rigs.append(rig)
         return rig
@@ -81,6 +85,12 @@ def make_rig() -> Iterator:
 
 def settings(**kw) -> EmulatorSettings:
     """Test emulator settings: short period, short entry, trace on; override any field."""
-    base = {"period_s": PERIOD_S, "entry_cycles": ENTRY_CYCLES, "trace_capacity": 30000}
+    base = {
+        "period_s": PERIOD_S,
+        "entry_cycles": ENTRY_CYCLES,
+        "trace_capacity": 30000,
+        "answer_timeout_s": ANSWER_TIMEOUT_S,
+        "thresholds": LENIENT,
+    }
     base.update(kw)
     return EmulatorSettings(**base)

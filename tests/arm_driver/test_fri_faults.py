@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import settings
+from conftest import ANSWER_TIMEOUT_S, settings
 from fri_faultproxy import (
     DROP,
     DUPLICATE,
@@ -34,9 +34,7 @@ from arm_driver.states import FallbackReason, InterfaceState, Quality
 from softhand.config.arm import load_arm
 
 VMAX = np.array([j.velocity_rad_s for j in load_arm().joints])
-# a longer cycle than elsewhere: the proxy adds a hop and a thread, and the machine is shared;
-# an unlucky scheduling stall next to an injected fault would otherwise read as two misses
-FAULT_PERIOD_S = 0.008
+FAULT_PERIOD_S = 0.004
 GOAL = np.array([0.3, -0.2, 0.25, 0.3, -0.3, 0.2, 0.3])
 
 
@@ -66,6 +64,14 @@ def wait_at_rest(rig, timeout_s: float = 5.0) -> np.ndarray:
     return rest
 
 
+def wait_for_monitor(rig, timeout_s: float = 5.0) -> None:
+    """The controller falls back on its own schedule, after its answer timeouts."""
+    deadline = time.monotonic() + timeout_s
+    while rig.emulator.status().state is not InterfaceState.MON:
+        assert time.monotonic() < deadline, "the controller never fell back to MON"
+        time.sleep(0.01)
+
+
 def bridged_move(rig, plan, script) -> None:
     motion = rig.arm.move_to(GOAL, speed_fraction=1.0, wait=False)
     plan.arm(rig.proxy, script=script)
@@ -92,7 +98,7 @@ def test_single_lost_answer_is_bridged(make_rig) -> None:
 
 def test_late_answer_is_a_miss_and_is_bridged(make_rig) -> None:
     rig, plan = start_move(make_rig)
-    bridged_move(rig, plan, {(TO_CONTROLLER, 30): Fault("delay", delay_s=1.5 * FAULT_PERIOD_S)})
+    bridged_move(rig, plan, {(TO_CONTROLLER, 30): Fault("delay", delay_s=2 * ANSWER_TIMEOUT_S)})
     st = rig.emulator.status()
     assert st.late_answers >= 1
 
@@ -156,7 +162,7 @@ def test_total_loss_raises_link_lost_and_the_controller_stops(make_rig) -> None:
     with pytest.raises(LinkLostError):
         motion.wait(10.0)
     assert rig.arm.state().interface is InterfaceState.OFF  # as far as the client knows
-    assert rig.emulator.status().state is InterfaceState.MON
+    wait_for_monitor(rig)
     wait_at_rest(rig)
     assert_never_beyond_velocity(rig)
 
@@ -167,7 +173,7 @@ def test_heavy_random_loss_stops_the_motion(make_rig) -> None:
     plan.arm(rig.proxy, random_loss={TO_CLIENT: 0.3, TO_CONTROLLER: 0.3}, seed=7)
     with pytest.raises(MotionAbortedError):
         motion.wait(10.0)
-    assert rig.emulator.status().state is InterfaceState.MON
+    wait_for_monitor(rig)
     wait_at_rest(rig)
     assert_never_beyond_velocity(rig)
 

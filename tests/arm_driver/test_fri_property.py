@@ -7,6 +7,7 @@ import contextlib
 import time
 
 import numpy as np
+from conftest import ANSWER_TIMEOUT_S
 from conftest import settings as emulator_settings
 from fri_faultproxy import TO_CLIENT, TO_CONTROLLER, FaultProxy, RandomFaults
 from fri_raw_remote import CMD_JNT
@@ -95,7 +96,7 @@ def client_steps_ok(datagrams: list[bytes]) -> None:
 )
 @given(fault_rates=faults, ops=st.lists(operation, min_size=1, max_size=3), seed=st.integers(0, 99))
 def test_no_command_ever_steps_beyond_the_velocity_limit(fault_rates, ops, seed) -> None:
-    plan = RandomFaults(seed, fault_rates, delay_s=1.5 * PERIOD_S)
+    plan = RandomFaults(seed, fault_rates, delay_s=2 * ANSWER_TIMEOUT_S)
     arm = Arm(port=0, settings=ClientSettings(link_timeout_s=0.2))
     proxy = FaultProxy(arm.bind(), plan).start()
     emu = ControllerEmulator(

@@ -172,8 +172,9 @@ def test_refusal_reaches_the_client_as_an_error(make_rig) -> None:
 
 
 def _enter(remote: RawRemote, emu: ControllerEmulator) -> None:
+    """Request command mode and wait until it was entered (it may last only one cycle)."""
     remote.request = 1
-    wait_for(lambda: emu.status().state is InterfaceState.CMD)
+    wait_for(lambda: any(t.new is InterfaceState.CMD for t in emu.transitions))
 
 
 def ramp_then(extra: float):
@@ -212,7 +213,7 @@ def test_bad_commands_fall_back_to_monitor_and_stop_the_arm(raw, command, reason
         emu.plant.reset(emu._commanded)
     remote.command = command
     _enter(remote, emu)
-    wait_for(lambda: emu.status().state is InterfaceState.MON)
+    wait_for(lambda: emu.transitions[-1].new is InterfaceState.MON)
     st = emu.status()
     assert st.reason is reason and st.krl_state is KrlState.HALTED
     assert emu.transitions[-1].reason is reason
