@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner import poses
 from softhand.config import ConfigError
@@ -239,3 +241,26 @@ def test_campaign_config_errors_name_the_field(tmp_path):
         load_campaign(bad)
     with pytest.raises(Exception, match="strategy"):
         CampaignConfig(name="x", seed=1, strategy="grid")
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(st.floats(-1, 1, allow_nan=False), min_size=3, max_size=3).filter(
+        lambda v: np.linalg.norm(v) > 1e-3
+    ),
+    st.sampled_from([0.0, 1e-9, 9e-4, 1.1e-3, 0.5]),
+    st.sampled_from(["object_z", "object_x"]),
+)
+def test_frames_are_proper_for_any_normal_even_near_the_reference(direction, tilt, reference):
+    # Mix an arbitrary direction with a near-vertical one to probe the fallback boundary.
+    n = np.asarray(direction, dtype=float)
+    n /= np.linalg.norm(n)
+    axis = np.array([0, 0, 1.0]) if reference == "object_z" else np.array([1.0, 0, 0])
+    side = n - np.dot(n, axis) * axis
+    if np.linalg.norm(side) > 1e-9:
+        n = axis + tilt * side / np.linalg.norm(side)
+        n /= np.linalg.norm(n)
+    T = poses.surface_palm_poses(np.zeros((1, 3)), n[None], standoff_m=0.005, n_rolls=8,
+                                 reference=reference)
+    _assert_proper_frames(T)
+    np.testing.assert_allclose(T[0, :, :3, 2], np.broadcast_to(-n, (8, 3)), atol=1e-9)
