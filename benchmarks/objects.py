@@ -1,8 +1,9 @@
 """Cost of preparing the objects: preset generation, convex decomposition, cache hit.
 
 Prints one line per preset: mesh faces, generation time, decomposition time (cold, in a fresh
-temporary cache), load time with the cache warm, number of convex parts and the measured
-deviation of the collision geometry from the visual mesh.
+temporary cache), load time with the cache warm, number of convex parts, the measured
+deviation of the collision geometry from the visual mesh, and the time to draw the paper
+campaign's point pool and build its 400 first-stage palm poses.
 
     .venv/bin/python benchmarks/objects.py [--threshold 0.05] [--mcts-iterations 150] [NAME ...]
 """
@@ -14,8 +15,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from planner import poses
 from planner.objects import DecompositionSettings, load_object, preset_names
 from planner.objects.presets import build_preset_mesh
+from softhand.config.campaign import load_campaign
 from softhand.config.objects import load_preset
 
 
@@ -32,7 +35,8 @@ def main() -> None:
                                      resolution=args.resolution)
     print(f"settings: {settings}")
     print(f"{'object':<10} {'faces':>6} {'build s':>8} {'decomp s':>9} {'warm s':>7} "
-          f"{'parts':>5} {'dev out mm':>10} {'dev in mm':>9}")
+          f"{'parts':>5} {'dev out mm':>10} {'dev in mm':>9} {'poses ms':>8}")
+    campaign = load_campaign("paper")
     with tempfile.TemporaryDirectory() as tmp:
         cache = Path(tmp)
         for name in args.names or preset_names():
@@ -46,9 +50,14 @@ def main() -> None:
             warm = load_object(name, settings=settings, cache=cache)
             warm_s = time.perf_counter() - start
             assert warm.decomposition_cached
+            start = time.perf_counter()
+            points = poses.campaign_points(warm.mesh, campaign)
+            for index in points.stage1:
+                poses.point_poses(points, int(index), campaign)
+            poses_ms = (time.perf_counter() - start) * 1000
             print(f"{name:<10} {len(mesh.faces):>6} {build_s:>8.3f} {cold_s:>9.2f} {warm_s:>7.3f} "
                   f"{len(cold.convex_parts):>5} {cold.collision_outside_m * 1000:>10.2f} "
-                  f"{cold.collision_uncovered_m * 1000:>9.3f}")
+                  f"{cold.collision_uncovered_m * 1000:>9.3f} {poses_ms:>8.1f}")
 
 
 if __name__ == "__main__":
