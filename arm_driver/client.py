@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import os
 import socket
 import struct
 import threading
@@ -83,6 +84,9 @@ class ClientSettings:
     freeze_gc: bool = True  # gc.freeze() when the loop starts: older objects are never scanned
     disable_gc: bool = False  # gc.disable() while the loop runs (process-wide: opt in)
     first_sequence: int = 0  # sendSeqCount before the first answer
+    # SCHED_FIFO priority (1..99) for the loop thread, as FRI setups run the remote; None keeps
+    # the normal scheduler. Needs CAP_SYS_NICE; whether it took is in ``Arm.realtime_active``.
+    realtime_priority: int | None = None
 
 
 @dataclass(frozen=True)
@@ -124,6 +128,15 @@ class LoopStatistics:
     latency_max_s: float
     quality_counts: dict[str, int]  # packets seen per quality level
     command_quality_counts: dict[str, int]  # the same, only packets in command mode
+
+
+def use_realtime_priority(priority: int) -> tuple[bool, str]:
+    """Put the calling thread under SCHED_FIFO at ``priority``: (took, why not)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as exc:
+        return False, str(exc)
+    return True, ""
 
 
 class Motion:
@@ -230,6 +243,8 @@ class Arm:
         self._thread: threading.Thread | None = None
         self._loop_error: BaseException | None = None
         self._link_up = False
+        self.realtime_active = False
+        self.realtime_error = ""
 
     # --- lifecycle --------------------------------------------------------------------------
     def connect(self, timeout_s: float = 5.0) -> ArmState:
@@ -454,7 +469,9 @@ class Arm:
         """
         start = self._at_rest_position()
         traj = validate_trajectory(trajectory_rad, self.limits, self.period_s, start)
-        motion = self._submit(Motion(_TRAJECTORY, samples=np.ascontiguousarray(traj)))
+        # on the float32 grid the wire carries: the arm then rests exactly on the last sample
+        samples = np.ascontiguousarray(traj.astype(np.float32).astype(float))
+        motion = self._submit(Motion(_TRAJECTORY, samples=samples))
         if wait:
             motion.wait(timeout_s)
         return motion
@@ -508,6 +525,10 @@ class Arm:
 
     def _run(self) -> None:
         was_enabled = gc.isenabled()
+        if self.settings.realtime_priority is not None:
+            self.realtime_active, self.realtime_error = use_realtime_priority(
+                self.settings.realtime_priority
+            )
         if self.settings.freeze_gc:
             gc.freeze()
         if self.settings.disable_gc:
@@ -691,7 +712,7 @@ class Arm:
             motion, kind = self._motion, _BRAKE
         self._at_rest = not self._step.any()
         finished = (
-            (kind == _TRAJECTORY and motion.index >= len(motion.samples) - 1)
+            (kind == _TRAJECTORY and motion.index >= len(motion.samples) - 1 and self._at_rest)
             or (kind == _TARGET and arrived)
             or (kind == _BRAKE and self._at_rest)
         )

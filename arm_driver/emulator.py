@@ -71,6 +71,7 @@ class EmulatorSettings:
     # a real controller never does; it is for slow plants (a simulated twin) and for tests on
     # a loaded machine. The period stays the step the limits are checked against.
     answer_timeout_s: float | None = None
+    realtime_priority: int | None = None  # SCHED_FIFO for the controller thread (see client)
 
     def __post_init__(self) -> None:
         if not 0.001 <= self.period_s <= 0.1 + 1e-12:
@@ -213,8 +214,11 @@ class ControllerEmulator:
         self.late_answers = 0
         self.invalid = 0
         self.overruns = 0
+        self.late_sends = 0  # packets this controller sent more than a quarter period late
         self.fallbacks = 0
 
+        self.realtime_active = False
+        self.realtime_error = ""
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -276,6 +280,12 @@ class ControllerEmulator:
     # --- the loop ---------------------------------------------------------------------------
     def run(self, duration_s: float | None = None) -> None:
         """Run cycles until ``stop()`` (or for ``duration_s``); blocking."""
+        if self.settings.realtime_priority is not None:
+            from arm_driver.client import use_realtime_priority
+
+            self.realtime_active, self.realtime_error = use_realtime_priority(
+                self.settings.realtime_priority
+            )
         period = self.settings.period_s
         grace = max(0.0, (self.settings.answer_timeout_s or period) - period)
         start = time.perf_counter()
@@ -286,6 +296,12 @@ class ControllerEmulator:
                 break
             self._apply_open_request()
             sent_at = self._send_measurement() if self.state != InterfaceState.OFF else None
+            now = time.perf_counter()
+            if now > deadline - 0.75 * period:
+                # we sent late (our own scheduling, not the remote's fault): the remote still
+                # gets a whole period to answer, and the cycles resynchronise from here
+                self.late_sends += 1
+                deadline = now + period
             answered, latency = self._collect_answers(deadline, deadline + grace, sent_at)
             with self._lock:
                 self._end_cycle(answered, latency, sent_at is not None)

@@ -40,7 +40,9 @@ def _status_dict(emulator) -> dict:
         "late_answers": st.late_answers,
         "invalid_datagrams": st.invalid_datagrams,
         "overruns": st.overruns,
+        "late_sends": emulator.late_sends,
         "fallbacks": emulator.fallbacks,
+        "realtime": emulator.realtime_active,
         "answer_rate": st.answer_rate,
         "latency_ms": st.latency_s * 1e3,
         "jitter_ms": st.jitter_s * 1e3,
@@ -78,6 +80,15 @@ def arm_emulator(
             "longer stretches the cycle, unlike a real controller: for slow plants).",
         ),
     ] = None,
+    realtime_priority: Annotated[
+        int | None,
+        typer.Option(
+            "--realtime-priority",
+            min=1,
+            max=99,
+            help="Run the controller thread under SCHED_FIFO at this priority (CAP_SYS_NICE).",
+        ),
+    ] = None,
     duration_s: Annotated[
         float | None, typer.Option("--duration-s", min=0.0, help="Stop after this long.")
     ] = None,
@@ -111,10 +122,17 @@ def arm_emulator(
         period_s=period_ms / 1000.0,
         entry_cycles=entry_cycles,
         answer_timeout_s=None if answer_timeout_ms is None else answer_timeout_ms / 1000.0,
+        realtime_priority=realtime_priority,
     )
     emulator = ControllerEmulator(remote_addr, settings, arm=config, bind=bind_addr)
     stop = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    if realtime_priority is not None:
+        # this thread shares the GIL with the controller thread: keep it from being preempted
+        # while holding it (priority inversion)
+        from arm_driver.client import use_realtime_priority
+
+        use_realtime_priority(max(1, realtime_priority - 1))
     gc.freeze()
     emulator.start()
     if not as_json:
