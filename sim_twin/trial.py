@@ -213,9 +213,11 @@ class TrialRunner:
                    ) -> tuple[int, str]:
         """Step one phase; returns the step count and how it ended: full, rest or dropped.
 
-        With early stop on, a phase ends once the closing torque is constant and hand and
+        With early stop on, phase 2 ends once the closing torque is constant and hand and
         object have been at rest for ``settle_window_s`` (an equilibrium the rest of the phase
-        would only prolong), and phase 2 ends once the object has surely dropped.
+        would only prolong), or once the object has surely dropped. Phase 1 always runs in
+        full: a hand that looks still on the support may yet creep, and ending it early
+        changed one verdict in 200 (docs/twin.md).
         """
         dt = self.campaign.trial.time_step_s
         early = self.campaign.early_stop
@@ -231,9 +233,9 @@ class TrialRunner:
             now = steps * dt
             if emit is not None and steps % every == 0:
                 emit(now)
-            if not early.enabled or j % check or now < profile_end_s:
+            if not (early.enabled and support_gone) or j % check or now < profile_end_s:
                 continue
-            if support_gone and self._surely_dropped(client, twin, obj, drop_start_z):
+            if self._surely_dropped(client, twin, obj, drop_start_z):
                 return steps, "dropped"
             if not self._at_rest(client, twin, obj):
                 rest_since = None
