@@ -23,10 +23,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", nargs="+", default=["cup", "pot", "colander", "plate"])
     parser.add_argument("--attempts", type=int, default=200, help="feasible attempts in all")
+    parser.add_argument("--solver-iterations", type=int, default=None,
+                        help="also run the early variant with this many solver iterations")
     args = parser.parse_args()
     full_campaign = load_campaign("paper")
     early_campaign = full_campaign.model_copy(update={
         "early_stop": full_campaign.early_stop.model_copy(update={"enabled": True})})
+    if args.solver_iterations is not None:
+        early_campaign = early_campaign.model_copy(update={
+            "trial": early_campaign.trial.model_copy(
+                update={"solver_iterations": args.solver_iterations})})
+    print(f"reference: full length, {full_campaign.trial.solver_iterations} solver iterations; "
+          f"variant: early stop, {early_campaign.trial.solver_iterations} solver iterations")
     hand = load_hand()
     per_object = -(-args.attempts // len(args.objects))
     total = agree = 0

@@ -129,7 +129,8 @@ class TrialRunner:
         Returns (client, twin, object body, support body); the caller closes the client.
         Collision detection has run once, so contacts of the start pose can be read.
         """
-        client = new_world(self.campaign.trial.time_step_s)
+        timing = self.campaign.trial
+        client = new_world(timing.time_step_s, solver_iterations=timing.solver_iterations)
         obj = self._add_object(client)
         support = self._add_support(client)
         twin = SoftHandTwin(client, self.hand, _pose_to_pybullet(T_O_P))

@@ -7,7 +7,7 @@ import pybullet as p
 GRAVITY_MPS2 = 9.81
 
 
-def new_world(time_step_s: float, gravity: bool = True) -> int:
+def new_world(time_step_s: float, gravity: bool = True, solver_iterations: int = 50) -> int:
     """Connect a fresh DIRECT (no GUI) PyBullet client; returns its client id.
 
     One client per worker process: PyBullet DIRECT is single-threaded and deterministic, so
@@ -16,7 +16,8 @@ def new_world(time_step_s: float, gravity: bool = True) -> int:
     client = p.connect(p.DIRECT)
     p.setTimeStep(time_step_s, physicsClientId=client)
     p.setGravity(0.0, 0.0, -GRAVITY_MPS2 if gravity else 0.0, physicsClientId=client)
-    p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=client)
+    p.setPhysicsEngineParameter(deterministicOverlappingPairs=1,
+                                numSolverIterations=solver_iterations, physicsClientId=client)
     return client
 
 

@@ -67,6 +67,9 @@ class TrialTiming(StrictModel):
     speed_tolerance_mps: Positive = 0.01  # stable if the object is slower than this at the end
     in_hand_distance_m: Positive = 0.01  # ...and some hand link is at most this far from it
     time_step_s: Annotated[float, Field(gt=0, le=0.01, allow_inf_nan=False)] = 0.001
+    # Constraint-solver iterations per step (PyBullet's default: 50). Fewer run faster;
+    # benchmarks/early_stop_agreement.py measures what that does to the verdicts.
+    solver_iterations: Annotated[int, Field(ge=1, le=1000)] = 50
 
 
 class EarlyStop(StrictModel):
