@@ -505,7 +505,10 @@ class Arm:
         return self._submit(Motion(_TARGET, goal=goal))
 
     def stop(self, wait: bool = True, timeout_s: float = 5.0) -> None:
-        """Decelerate to rest within the acceleration limits; a running motion ends."""
+        """Decelerate to rest within the acceleration limits; a running motion ends.
+
+        If the controller leaves command mode meanwhile, it stops the arm and this returns.
+        """
         st = self.state()
         if st.interface != InterfaceState.CMD:
             return
@@ -516,7 +519,9 @@ class Arm:
                 pending._finish(MotionStoppedError())
             self._pending = brake
         if wait:
-            brake.wait(timeout_s)
+            # if the controller left command mode meanwhile, it stops the arm itself
+            with contextlib.suppress(CommandModeLostError, LinkLostError):
+                brake.wait(timeout_s)
 
     # --- the loop ---------------------------------------------------------------------------
     def _raise_loop_error(self) -> None:

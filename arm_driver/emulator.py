@@ -215,6 +215,8 @@ class ControllerEmulator:
         self.invalid = 0
         self.overruns = 0
         self.late_sends = 0  # packets this controller sent more than a quarter period late
+        self.missed_cycles: list[int] = []  # cycles without an answer in command mode
+        self.late_send_cycles: list[int] = []
         self.fallbacks = 0
 
         self.realtime_active = False
@@ -301,6 +303,8 @@ class ControllerEmulator:
                 # we sent late (our own scheduling, not the remote's fault): the remote still
                 # gets a whole period to answer, and the cycles resynchronise from here
                 self.late_sends += 1
+                if len(self.late_send_cycles) < 10000:
+                    self.late_send_cycles.append(self.cycle)
                 deadline = now + period
             answered, latency = self._collect_answers(deadline, deadline + grace, sent_at)
             with self._lock:
@@ -480,6 +484,8 @@ class ControllerEmulator:
             np.subtract(self._candidate, self._commanded, out=self._step)
             np.copyto(self._commanded, self._candidate)
         else:
+            if len(self.missed_cycles) < 10000:
+                self.missed_cycles.append(self.cycle)
             self._misses_in_row += 1
             if self._misses_in_row > s.bridged_misses:
                 self._fall_back(FallbackReason.MISSED_ANSWERS)

@@ -2,9 +2,10 @@
 
 Runs ``softhand arm-emulator`` in its own process (as a separate controller would be) at the
 given period, enters command mode through the KRL hand-over, and moves the arm back and forth
-for the given time. Prints the client's answer latency (packet in -> answer out) percentiles,
-its late answers (later than one period), the controller's missed answers, fallbacks and the
-quality seen in every packet. Figures depend on the machine's load; nothing here is a test.
+for the given time (after one warm-up move). Prints the client's answer latency (packet in ->
+answer out) percentiles, its late answers (later than one period), the controller's missed
+answers, fallbacks and the quality seen in every packet. Figures depend on the machine's load;
+nothing here is a test.
 
     .venv/bin/python benchmarks/fri_loop.py --duration-s 60 --period-ms 1
 """
@@ -65,6 +66,9 @@ def main() -> int:
         period = arm.period_s
         out = synchronized_move(home, away, arm.limits, period, 0.5)
         back = synchronized_move(away, home, arm.limits, period, 0.5)
+        # one warm-up move out and back: first calls of every code path are not measured
+        arm.follow_trajectory(out)
+        arm.follow_trajectory(back)
         start_misses = arm.state().miss_counter
         arm.reset_statistics()
         load_before = os.getloadavg()
@@ -123,6 +127,8 @@ def main() -> int:
             for t in summary.get("transitions", [])
         ],
         "quality_in_command_mode": stats.command_quality_counts,
+        "controller_missed_cycles": summary.get("missed_cycles", [])[:50],
+        "controller_late_send_cycles": summary.get("late_send_cycles", [])[:50],
         "load_average_1_5_15": [round(x, 2) for x in load_before],
         "realtime_client": arm.realtime_active,
         "realtime_controller": summary.get("realtime"),

@@ -41,6 +41,8 @@ def _status_dict(emulator) -> dict:
         "invalid_datagrams": st.invalid_datagrams,
         "overruns": st.overruns,
         "late_sends": emulator.late_sends,
+        "missed_cycles": emulator.missed_cycles[:1000],
+        "late_send_cycles": emulator.late_send_cycles[:1000],
         "fallbacks": emulator.fallbacks,
         "realtime": emulator.realtime_active,
         "answer_rate": st.answer_rate,
