@@ -72,6 +72,8 @@ _STATE_OFFSET = field_offsets(MSR_DTYPE)["intf.state"][0]
 _PERIOD = struct.Struct("<f")
 _PERIOD_OFFSET = field_offsets(MSR_DTYPE)["intf.desiredCmdSampleTime"][0]
 _TRAJECTORY, _TARGET, _BRAKE = 1, 2, 3
+_SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux; Python does not export it
+_TIMESPEC = struct.Struct("@qq")
 
 
 @dataclass(frozen=True)
@@ -122,10 +124,16 @@ class LoopStatistics:
     stale_packets: int  # duplicated or reordered packets ignored
     invalid_datagrams: int  # wrong size or datagram ID
     late_answers: int  # answers that left later than one period after the packet arrived
+    # answer latency: packet arrival (kernel stamp) -> answer sent; includes the loop's wake-up
     latency_p50_s: float
     latency_p99_s: float
     latency_p999_s: float
     latency_max_s: float
+    # processing only: packet returned by the socket -> answer sent
+    processing_p50_s: float
+    processing_p99_s: float
+    processing_p999_s: float
+    processing_max_s: float
     quality_counts: dict[str, int]  # packets seen per quality level
     command_quality_counts: dict[str, int]  # the same, only packets in command mode
 
@@ -227,7 +235,8 @@ class Arm:
         self._at_rest = True
 
         cap = self.settings.latency_samples
-        self._lat_ns = np.zeros(cap, dtype=np.int64)
+        self._lat_ns = np.zeros(cap, dtype=np.int64)  # arrival -> sent
+        self._proc_ns = np.zeros(cap, dtype=np.int64)  # returned by recv -> sent
         self._lat_count = 0
         self._counts = np.zeros(5, dtype=np.int64)  # packets, missing, stale, invalid, late
         self._quality_counts = np.zeros((2, 4), dtype=np.int64)
@@ -259,6 +268,8 @@ class Arm:
                     f"cannot bind {self._bind[0]}:{self._bind[1]}: {exc.strerror}"
                 ) from None
             sock.settimeout(self.settings.link_timeout_s)
+            with contextlib.suppress(OSError):  # without it, latency counts from recv's return
+                sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
             self._sock = sock
             self.address = sock.getsockname()
             self._stop.clear()
@@ -339,13 +350,18 @@ class Arm:
         with self._lock:
             n = min(self._lat_count, len(self._lat_ns))
             lat = self._lat_ns[:n].copy()
+            proc = self._proc_ns[:n].copy()
             counts = self._counts.copy()
             qc = self._quality_counts.copy()
-        if n:
-            p50, p99, p999 = np.percentile(lat, [50, 99, 99.9]) * 1e-9
-            mx = float(lat.max()) * 1e-9
-        else:
-            p50 = p99 = p999 = mx = float("nan")
+
+        def percentiles(a: np.ndarray) -> tuple[float, float, float, float]:
+            if not len(a):
+                return (float("nan"),) * 4
+            p50, p99, p999 = np.percentile(a, [50, 99, 99.9]) * 1e-9
+            return float(p50), float(p99), float(p999), float(a.max()) * 1e-9
+
+        p50, p99, p999, mx = percentiles(lat)
+        q50, q99, q999, qmx = percentiles(proc)
         names = [q.name for q in Quality]
         return LoopStatistics(
             packets=int(counts[0]),
@@ -357,6 +373,10 @@ class Arm:
             latency_p99_s=float(p99),
             latency_p999_s=float(p999),
             latency_max_s=mx,
+            processing_p50_s=q50,
+            processing_p99_s=q99,
+            processing_p999_s=q999,
+            processing_max_s=qmx,
             quality_counts={k: int(v) for k, v in zip(names, qc.sum(axis=0), strict=True)},
             command_quality_counts={k: int(v) for k, v in zip(names, qc[1], strict=True)},
         )
@@ -560,6 +580,8 @@ class Arm:
         timeout = self.settings.link_timeout_s
         counts = self._counts
         lat = self._lat_ns
+        proc = self._proc_ns
+        buffers = [buf]
         cap = len(lat)
         connected = False
         snap_src = np.frombuffer(buf, dtype=np.uint8)
@@ -567,7 +589,7 @@ class Arm:
         while not self._stop.is_set():
             try:
                 if connected:
-                    nbytes = sock.recv_into(buf)
+                    nbytes, ancillary, _, _ = sock.recvmsg_into(buffers, 64)
                 else:
                     nbytes, source = sock.recvfrom_into(buf)
             except TimeoutError:
@@ -580,6 +602,12 @@ class Arm:
                 self._silence(time.perf_counter() - last_rx, timeout)
                 continue
             t0 = perf_ns()
+            arrival_ns = 0
+            if connected:
+                for level, kind, data in ancillary:
+                    if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS:
+                        sec, nsec = _TIMESPEC.unpack_from(data)
+                        arrival_ns = sec * 1_000_000_000 + nsec
             if self._reset_stats:
                 counts[:] = 0
                 self._quality_counts[:] = 0
@@ -623,10 +651,14 @@ class Arm:
                 continue
             self._have_last = True
             t1 = perf_ns()
-            lat[self._lat_count % cap] = t1 - t0
+            sent_ns = time.time_ns()  # the clock of the kernel's arrival stamps
+            i = self._lat_count % cap
+            answer_ns = sent_ns - arrival_ns if arrival_ns else t1 - t0
+            lat[i] = answer_ns
+            proc[i] = t1 - t0
             self._lat_count += 1
             counts[0] += 1
-            if t1 - t0 > period_ns:
+            if answer_ns > period_ns:
                 counts[4] += 1
             if quality < 4:
                 self._quality_counts[int(state == InterfaceState.CMD), quality] += 1

@@ -72,7 +72,7 @@ def main() -> int:
         start_misses = arm.state().miss_counter
         arm.reset_statistics()
         load_before = os.getloadavg()
-        moves = 0
+        moves = total_moves = 0
         aborts: list[str] = []
         started = time.monotonic()
         end = started + args.duration_s
@@ -88,9 +88,11 @@ def main() -> int:
                     start = arm.state().commanded_position_rad
                     arm.follow_trajectory(synchronized_move(start, away, arm.limits, period, 0.5))
                     moves, replan = 1, False
+                    total_moves += 1
                     continue
                 arm.follow_trajectory(out if moves % 2 == 0 else back)
                 moves += 1
+                total_moves += 1
             except MotionAbortedError as exc:
                 aborts.append(f"{time.monotonic() - started:.1f} s: {exc}")
                 arm.stop()  # wait for rest (if the controller did not stop the arm itself)
@@ -108,12 +110,15 @@ def main() -> int:
         "period_ms": args.period_ms,
         "duration_s": args.duration_s,
         "command_mode_entry_s": round(entry_s, 3),
-        "moves": moves,
+        "moves": total_moves,
         "packets": stats.packets,
         "latency_p50_ms": stats.latency_p50_s * 1e3,
         "latency_p99_ms": stats.latency_p99_s * 1e3,
         "latency_p999_ms": stats.latency_p999_s * 1e3,
         "latency_max_ms": stats.latency_max_s * 1e3,
+        "processing_p50_ms": stats.processing_p50_s * 1e3,
+        "processing_p999_ms": stats.processing_p999_s * 1e3,
+        "processing_max_ms": stats.processing_max_s * 1e3,
         "client_late_answers": stats.late_answers,
         "missing_measurements": stats.missing_packets,
         "controller_missed_answers": misses,
