@@ -97,8 +97,8 @@ class ArmState:
 
     interface: InterfaceState
     quality: Quality
-    krl_state: KrlState
-    krl_reason: FallbackReason
+    krl_state: KrlState | int  # an int if the KRL program uses codes of its own
+    krl_reason: FallbackReason | int
     sequence: int
     period_s: float
     measured_position_rad: np.ndarray
@@ -136,6 +136,21 @@ class LoopStatistics:
     processing_max_s: float
     quality_counts: dict[str, int]  # packets seen per quality level
     command_quality_counts: dict[str, int]  # the same, only packets in command mode
+
+
+def _name(enum: type, value: int) -> str:
+    """The member's name, or the number if this controller's KRL program uses another code."""
+    try:
+        return enum(value).name
+    except ValueError:
+        return str(value)
+
+
+def _member(enum: type, value: int):
+    try:
+        return enum(value)
+    except ValueError:
+        return value
 
 
 def use_realtime_priority(priority: int) -> tuple[bool, str]:
@@ -327,8 +342,8 @@ class Arm:
         return ArmState(
             interface=InterfaceState(int(intf["state"])) if link_up else InterfaceState.OFF,
             quality=Quality(int(intf["quality"])),
-            krl_state=KrlState(int(m.krl_int[KRL_STATE_INDEX])),
-            krl_reason=FallbackReason(int(m.krl_int[KRL_REASON_INDEX])),
+            krl_state=_member(KrlState, int(m.krl_int[KRL_STATE_INDEX])),
+            krl_reason=_member(FallbackReason, int(m.krl_int[KRL_REASON_INDEX])),
             sequence=seq,
             period_s=float(intf["desiredCmdSampleTime"]),
             measured_position_rad=m.msr_jnt_pos.astype(float),
@@ -400,7 +415,7 @@ class Arm:
                     stage,
                     timeout_s,
                     f"interface {st.interface.name}, quality {st.quality.name}, "
-                    f"KRL {st.krl_state.name} ({st.krl_reason.name})",
+                    f"KRL {_name(KrlState, st.krl_state)} ({_name(FallbackReason, st.krl_reason)})",
                 )
             time.sleep(min(0.002, max(self.period_s, 0.001)))
 
@@ -443,7 +458,7 @@ class Arm:
             raise
         if st.interface != InterfaceState.CMD:
             self._krl_request = int(KrlRequest.NONE)
-            raise CommandModeRefusedError(st.krl_reason.name)
+            raise CommandModeRefusedError(_name(FallbackReason, st.krl_reason))
         return st
 
     def stop_command_mode(self, timeout_s: float = 5.0) -> ArmState:
@@ -632,10 +647,13 @@ class Arm:
             last_rx = time.perf_counter()
             self._last_seq = seq
             state, quality = _STATE_QUALITY.unpack_from(buf, _STATE_OFFSET)
+            np.add(msr.cmd_jnt_pos, msr.cmd_jnt_pos_offset, out=self._reported, dtype=np.float64)
+            if state > 2 or quality > 3 or not np.isfinite(self._reported).all():
+                counts[3] += 1  # a corrupted packet: left unanswered, the controller bridges it
+                continue
             if self._guard is None:
                 self._configure(_PERIOD.unpack_from(buf, _PERIOD_OFFSET)[0])
                 period_ns = int(self.period_s * 1e9)
-            np.add(msr.cmd_jnt_pos, msr.cmd_jnt_pos_offset, out=self._reported, dtype=np.float64)
             if state == InterfaceState.CMD:
                 self._command_cycle(d, quality)
             else:
@@ -660,8 +678,7 @@ class Arm:
             counts[0] += 1
             if answer_ns > period_ns:
                 counts[4] += 1
-            if quality < 4:
-                self._quality_counts[int(state == InterfaceState.CMD), quality] += 1
+            self._quality_counts[int(state == InterfaceState.CMD), quality] += 1
             with self._lock:
                 np.copyto(self._snapshot, snap_src)
                 self._snapshot_time = last_rx
@@ -698,8 +715,8 @@ class Arm:
         self._at_rest = True
         if self._motion is not None or self._pending is not None:
             err = CommandModeLostError(
-                FallbackReason(int(self._msr.krl_int[KRL_REASON_INDEX])).name,
-                Quality(quality).name,
+                _name(FallbackReason, int(self._msr.krl_int[KRL_REASON_INDEX])),
+                _name(Quality, quality),
             )
             for m in (self._motion, self._pending):
                 if m is not None:

@@ -196,3 +196,10 @@ def test_client_stops_smoothly_when_quality_falls_below_its_minimum(make_rig) ->
         time.sleep(0.01)
     assert_never_beyond_velocity(rig)
     assert not np.allclose(rig.arm.state().commanded_position_rad, GOAL)  # it did stop early
+
+
+def test_corrupted_measurement_is_left_unanswered_and_bridged(make_rig) -> None:
+    rig, plan = start_move(make_rig)
+    # byte 144 is intf.state: 2 becomes 253, no state FRI has
+    bridged_move(rig, plan, {(TO_CLIENT, 30): Fault("corrupt", byte_index=144)})
+    assert rig.arm.statistics().invalid_datagrams == 1
