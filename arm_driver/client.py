@@ -631,6 +631,11 @@ class Arm:
             if msr.header_error(nbytes) is not None:
                 counts[3] += 1
                 continue
+            state, quality = _STATE_QUALITY.unpack_from(buf, _STATE_OFFSET)
+            np.add(msr.cmd_jnt_pos, msr.cmd_jnt_pos_offset, out=self._reported, dtype=np.float64)
+            if state > 2 or quality > 3 or not np.isfinite(self._reported).all():
+                counts[3] += 1  # a corrupted packet: left unanswered, the controller bridges it
+                continue
             seq = msr.read_header()[0]
             if self._last_seq >= 0 and self._link_up:
                 d = sequence_delta(seq, self._last_seq)
@@ -646,11 +651,6 @@ class Arm:
                 connected = True
             last_rx = time.perf_counter()
             self._last_seq = seq
-            state, quality = _STATE_QUALITY.unpack_from(buf, _STATE_OFFSET)
-            np.add(msr.cmd_jnt_pos, msr.cmd_jnt_pos_offset, out=self._reported, dtype=np.float64)
-            if state > 2 or quality > 3 or not np.isfinite(self._reported).all():
-                counts[3] += 1  # a corrupted packet: left unanswered, the controller bridges it
-                continue
             if self._guard is None:
                 self._configure(_PERIOD.unpack_from(buf, _PERIOD_OFFSET)[0])
                 period_ns = int(self.period_s * 1e9)

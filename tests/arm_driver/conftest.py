@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import pytest
 from fri_faultproxy import FaultPlan, FaultProxy
@@ -40,7 +40,6 @@ class Rig:
     arm: Arm
     emulator: ControllerEmulator
     proxy: FaultProxy | None = None
-    extra: list = field(default_factory=list)
 
     def command_mode(self, timeout_s: float = 10.0) -> None:
         self.arm.connect(5.0)
