@@ -23,6 +23,7 @@ from arm_driver.errors import (
     MotionAbortedError,
     TrajectoryError,
 )
+from arm_driver.safety import JointLimits, OnlineTracker, StepGuard
 from arm_driver.wire import sequence_delta
 from softhand.config.arm import load_arm
 
@@ -127,3 +128,44 @@ def test_no_command_ever_steps_beyond_the_velocity_limit(fault_rates, ops, seed)
     assert np.all(applied >= LOWER) and np.all(applied <= UPPER)
     assert np.all(np.abs(np.diff(applied, axis=0)) <= VMAX * PERIOD_S + TOL)
     client_steps_ok(proxy.client_datagrams)
+
+
+# --- the same property on the pure parts, with many more examples ----------------------------
+LIMITS = JointLimits.from_arm(ARM)
+position = st.lists(st.floats(-2.0, 2.0), min_size=7, max_size=7).map(np.array)
+anywhere = st.lists(st.floats(-10.0, 10.0), min_size=7, max_size=7).map(np.array)
+
+
+@settings(max_examples=300, deadline=None)
+@given(reported=position, offset=st.floats(-1.0, 1.0), target=anywhere, answered=st.booleans())
+def test_guard_output_is_always_one_step_from_both_references(
+    reported, offset, target, answered
+) -> None:
+    guard = StepGuard(LIMITS, PERIOD_S)
+    step = LIMITS.velocity_rad_s * PERIOD_S
+    own = np.clip(reported + offset * step, LIMITS.lower_rad, LIMITS.upper_rad)
+    out = target.copy()
+    guard.apply(out, reported, own if answered else None)
+    assert np.all(out >= LIMITS.lower_rad) and np.all(out <= LIMITS.upper_rad)
+    assert np.all(np.abs(out - reported) <= step + 1e-12)
+    if answered:
+        assert np.all(np.abs(out - own) <= step + 1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    goals=st.lists(st.tuples(position, st.integers(1, 200)), min_size=1, max_size=5),
+    speed=st.floats(0.05, 1.0),
+)
+def test_online_tracker_never_exceeds_velocity_or_acceleration(goals, speed) -> None:
+    tracker = OnlineTracker(LIMITS, PERIOD_S, speed)
+    pos, step = np.zeros(7), np.zeros(7)
+    max_step = LIMITS.velocity_rad_s * PERIOD_S * speed
+    max_change = LIMITS.acceleration_rad_s2 * PERIOD_S**2 * speed
+    for goal, cycles in goals:
+        for _ in range(cycles):
+            prev = step.copy()
+            tracker.next_step(pos, goal, step)
+            assert np.all(np.abs(step) <= max_step * (1 + 1e-9))
+            assert np.all(np.abs(step - prev) <= max_change * (1 + 1e-9))
+            pos += step
