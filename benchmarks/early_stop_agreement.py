@@ -26,9 +26,9 @@ def main() -> None:
     parser.add_argument("--solver-iterations", type=int, default=None,
                         help="also run the early variant with this many solver iterations")
     args = parser.parse_args()
-    full_campaign = load_campaign("paper")
-    early_campaign = full_campaign.model_copy(update={
-        "early_stop": full_campaign.early_stop.model_copy(update={"enabled": True})})
+    paper = load_campaign("paper")
+    full_campaign, early_campaign = (paper.model_copy(update={
+        "early_stop": paper.early_stop.model_copy(update={"enabled": on})}) for on in (False, True))
     if args.solver_iterations is not None:
         early_campaign = early_campaign.model_copy(update={
             "trial": early_campaign.trial.model_copy(

@@ -28,8 +28,11 @@ trial:
   speed_tolerance_mps: 0.01
   in_hand_distance_m: 0.01
   time_step_s: 0.001
+# Early stop ends phase 2 once its verdict is certain (at rest under constant torque, or
+# surely dropped). Over 200 feasible attempts (50 per preset) it agreed with full-length runs on
+# all 200 verdicts and ran 1.29x faster (benchmarks/early_stop_agreement.py, docs/twin.md).
 early_stop:
-  enabled: false
+  enabled: true
   check_period_s: 0.05
   fall_drop_m: 0.05
   settle_window_s: 0.5

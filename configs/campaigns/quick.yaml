@@ -18,3 +18,7 @@ trial:
   speed_tolerance_mps: 0.01
   in_hand_distance_m: 0.01
   time_step_s: 0.001
+# Early stop ends phase 2 once its verdict is certain; it agreed with full-length runs on 200
+# of 200 attempts (benchmarks/early_stop_agreement.py, docs/twin.md).
+early_stop:
+  enabled: true

@@ -15,10 +15,7 @@ from softhand.config.hand import load_hand
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["cup", "pot", "colander", "plate"])
 def test_first_stage_of_the_paper_campaign_finds_a_stable_grasp(name):
-    campaign = load_campaign("paper")
-    # Ending certain drops early changes no verdict (see docs/twin.md) and saves minutes here.
-    campaign = campaign.model_copy(update={
-        "early_stop": campaign.early_stop.model_copy(update={"enabled": True})})
+    campaign = load_campaign("paper")  # with its early stop, which changes no verdict
     obj = load_object(name)
     points = campaign_points(obj.mesh, campaign)
     verdicts = []
