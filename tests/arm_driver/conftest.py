@@ -1,11 +1,5 @@
-"""Fixtures: a client and a simulated controller on loopback, optionally through a fault proxy.
-
-Nothing here asserts a timing. The machine is shared and loaded, and client, controller and
-proxy share one interpreter, so the test controller waits up to ``ANSWER_TIMEOUT_S`` for an
-answer (the cycle stretches instead of counting a miss) and grades latency leniently: a miss
-in these tests is a datagram the proxy really dropped or delayed, not a scheduling stall.
-The quality arithmetic itself is tested exactly in test_fri_quality.py.
-"""
+"""Fixtures: a client and a simulated controller on loopback, optionally through a fault proxy
+(settings and the reasons for them: fri_rig.py)."""
 
 from __future__ import annotations
 
@@ -15,18 +9,13 @@ from dataclasses import dataclass
 
 import pytest
 from fri_faultproxy import FaultPlan, FaultProxy
+from fri_rig import settings
 
 from arm_driver.client import Arm, ClientSettings
 from arm_driver.emulator import ControllerEmulator, EmulatorSettings
-from arm_driver.quality import QualityThresholds
-
-PERIOD_S = 0.004
-ENTRY_CYCLES = 20
-ANSWER_TIMEOUT_S = 0.05
-LENIENT = QualityThresholds(perfect_latency=20.0, perfect_jitter=40.0, ok_latency=40.0)
 
 
-@pytest.fixture(autouse=True, scope="session")
+@pytest.fixture(autouse=True, scope="module")
 def _short_switch_interval() -> Iterator[None]:
     """Hand the GIL over every 0.5 ms so the loops in this process keep their cycles."""
     old = sys.getswitchinterval()
@@ -80,16 +69,3 @@ def make_rig() -> Iterator:
     yield make
     for rig in rigs:
         rig.close()
-
-
-def settings(**kw) -> EmulatorSettings:
-    """Test emulator settings: short period, short entry, trace on; override any field."""
-    base = {
-        "period_s": PERIOD_S,
-        "entry_cycles": ENTRY_CYCLES,
-        "trace_capacity": 30000,
-        "answer_timeout_s": ANSWER_TIMEOUT_S,
-        "thresholds": LENIENT,
-    }
-    base.update(kw)
-    return EmulatorSettings(**base)

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import PERIOD_S, settings
+from fri_rig import PERIOD_S, settings
 
 from arm_driver.client import Arm, ClientSettings
 from arm_driver.emulator import ControllerEmulator

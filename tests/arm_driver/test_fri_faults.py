@@ -11,7 +11,6 @@ import time
 
 import numpy as np
 import pytest
-from conftest import ANSWER_TIMEOUT_S, settings
 from fri_faultproxy import (
     DROP,
     DUPLICATE,
@@ -22,6 +21,7 @@ from fri_faultproxy import (
     ScriptedFaults,
 )
 from fri_raw_remote import CMD_JNT
+from fri_rig import ANSWER_TIMEOUT_S, settings
 
 from arm_driver.client import ClientSettings
 from arm_driver.errors import (

@@ -7,10 +7,10 @@ import contextlib
 import time
 
 import numpy as np
-from conftest import ANSWER_TIMEOUT_S
-from conftest import settings as emulator_settings
 from fri_faultproxy import TO_CLIENT, TO_CONTROLLER, FaultProxy, RandomFaults
 from fri_raw_remote import CMD_JNT
+from fri_rig import ANSWER_TIMEOUT_S
+from fri_rig import settings as emulator_settings
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 

@@ -7,8 +7,8 @@ import time
 import fri_faultproxy
 import numpy as np
 import pytest
-from conftest import PERIOD_S, settings
 from fri_raw_remote import RawRemote
+from fri_rig import PERIOD_S, settings
 
 from arm_driver.client import Arm, ClientSettings
 from arm_driver.emulator import ControllerEmulator

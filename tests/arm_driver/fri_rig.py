@@ -1,0 +1,31 @@
+"""Shared test settings for the FRI tests (imported by name: several test folders have a conftest).
+
+Nothing here asserts a timing. The machine is shared and loaded, and client, controller and
+proxy share one interpreter, so the test controller waits up to ``ANSWER_TIMEOUT_S`` for an
+answer (the cycle stretches instead of counting a miss) and grades latency leniently: a miss
+in these tests is a datagram the proxy really dropped or delayed, not a scheduling stall.
+The quality arithmetic itself is tested exactly in test_fri_quality.py.
+"""
+
+from __future__ import annotations
+
+from arm_driver.emulator import EmulatorSettings
+from arm_driver.quality import QualityThresholds
+
+PERIOD_S = 0.004
+ENTRY_CYCLES = 20
+ANSWER_TIMEOUT_S = 0.05
+LENIENT = QualityThresholds(perfect_latency=20.0, perfect_jitter=40.0, ok_latency=40.0)
+
+
+def settings(**kw) -> EmulatorSettings:
+    """Test emulator settings: short period, short entry, trace on; override any field."""
+    base = {
+        "period_s": PERIOD_S,
+        "entry_cycles": ENTRY_CYCLES,
+        "trace_capacity": 30000,
+        "answer_timeout_s": ANSWER_TIMEOUT_S,
+        "thresholds": LENIENT,
+    }
+    base.update(kw)
+    return EmulatorSettings(**base)
