@@ -74,11 +74,13 @@ def free_closure(hand: HandConfig, *, duration_s: float = 5.0, eta_Nm: float | N
         profile = hand.closing_profile
         eta = 0.0
         start = time.perf_counter()
+        state = twin.half_state()
         for k in range(steps):
             eta = profile.eta_at(k * time_step_s) if eta_Nm is None else eta_Nm
-            twin.apply_synergy(eta)
+            twin.apply_synergy(eta, state)
             p.stepSimulation(physicsClientId=client)
-            q_half, dq_half = twin.half_state()
+            state = twin.half_state()
+            q_half, dq_half = state
             q_log[k] = twin.half_to_hand @ q_half
             max_speed = max(max_speed, float(np.abs(dq_half).max()))
             max_gap = max(max_gap, twin.max_half_gap(q_half))

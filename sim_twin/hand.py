@@ -146,9 +146,13 @@ class SoftHandTwin:
         """Hand joint torques tau = R eta - K q - c dq (N m) for hand joint angles and speeds."""
         return self.R * eta_Nm - self.K * q - self.damping * dq
 
-    def apply_synergy(self, eta_Nm: float) -> None:
-        """Set this step's half-joint torques from the synergy torque ``eta_Nm``."""
-        q_half, dq_half = self.half_state()
+    def apply_synergy(self, eta_Nm: float,
+                      state: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """Set this step's half-joint torques from the synergy torque ``eta_Nm``.
+
+        ``state`` is this step's ``half_state()`` when the caller has read it already.
+        """
+        q_half, dq_half = self.half_state() if state is None else state
         M = self.half_to_hand
         tau = self.synergy_torques(eta_Nm, M @ q_half, M @ dq_half)
         np.matmul(M.T, tau, out=self._torque_half)
