@@ -28,6 +28,8 @@ from planner.campaign import (
     LocalPoolExecutor,
     engine_versions,
     run_campaign,
+    run_task,
+    stage1_tasks,
 )
 from planner.campaign_setup import prepare_campaign
 from planner.grasp_db import GraspDB
@@ -89,8 +91,8 @@ def main() -> int:
     parser.add_argument("--campaign", default="paper")
     parser.add_argument("--workers", default="1,2", help="comma-separated worker counts")
     parser.add_argument("--limit", type=int, default=None, help="first N stage-1 attempts only")
-    parser.add_argument("--profile-trials", type=int, default=8,
-                        help="trials profiled in this process (0: no profile)")
+    parser.add_argument("--profile-trials", type=int, default=20,
+                        help="attempts profiled in this process (0: no profile)")
     args = parser.parse_args()
 
     inputs = prepare_campaign(args.object, campaign_ref=args.campaign)
@@ -126,19 +128,24 @@ def main() -> int:
               f"(target 80 s)")
 
     if args.profile_trials > 0:
-        profiled = dataclasses.replace(geometry, stage1_points=geometry.stage1_points[
-            : max(1, args.profile_trials // max(1, len(geometry.poses(geometry.stage1_points[0]))))
-        ])
+        # attempts spread evenly over stage 1, so the profile sees infeasible, failed and
+        # stable attempts in their proportions
+        tasks = stage1_tasks(geometry)
+        step = max(1, len(tasks) // args.profile_trials)
+        chosen = tasks[::step][: args.profile_trials]
+        run_task(inputs.spec, chosen[0])  # runner set-up outside the profile
         profiler = cProfile.Profile()
+        t0 = time.perf_counter()
         profiler.enable()
-        elapsed, total, _ = run_once(inputs, profiled, InlineExecutor())
+        verdicts = [run_task(inputs.spec, t).outcome["verdict"] for t in chosen]
         profiler.disable()
+        elapsed = time.perf_counter() - t0
         InlineExecutor().close()
         out = io.StringIO()
-        stats = pstats.Stats(profiler, stream=out)
-        stats.sort_stats("tottime").print_stats(18)
-        print(f"\nprofile of {total} trials in one process ({elapsed:.1f} s, runner set-up "
-              f"included), by own time:")
+        pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(12)
+        counts = ", ".join(f"{verdicts.count(v)} {v}" for v in sorted(set(verdicts)))
+        print(f"\nprofile of {len(chosen)} attempts in one process ({counts}; "
+              f"{elapsed:.1f} s, {elapsed / len(chosen):.2f} s each), by own time:")
         print("\n".join(out.getvalue().splitlines()[4:]))
     return 0
 
