@@ -57,7 +57,11 @@ def test_a_paper_pose_on_the_cup_body_is_stable_and_held_by_several_fingers(runn
     assert len(fingers) >= 2
     assert outcome.object_final_speed_mps < campaign.trial.speed_tolerance_mps
     assert 0.0 < outcome.closure_index_pct < 100.0
-    assert outcome.sim_time_s == pytest.approx(5.0)
+    # Phase 1 runs in full; phase 2 may end once hand and object rest (early stop is on).
+    timing, early = campaign.trial, campaign.early_stop
+    assert timing.phase1_s + early.settle_window_s <= outcome.sim_time_s
+    assert outcome.sim_time_s <= timing.phase1_s + timing.phase2_s + 1e-9
+    assert outcome.ended_early == (outcome.sim_time_s < timing.phase1_s + timing.phase2_s)
 
 
 def test_palm_facing_away_from_the_cup_is_unstable(runner, cup):
