@@ -1,6 +1,6 @@
 """Cost of one grasp trial: median wall time and physics steps over the cup's first poses.
 
-Run: .venv/bin/python benchmarks/trial_cost.py [--object cup] [--trials 40] [--early-stop]
+Run: .venv/bin/python benchmarks/trial_cost.py [--object cup] [--trials 40] [--early-stop on|off]
 Prints figures; it asserts nothing.
 """
 
@@ -22,12 +22,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--object", default="cup")
     parser.add_argument("--trials", type=int, default=40)
-    parser.add_argument("--early-stop", action="store_true", help="end certain drops early")
+    parser.add_argument("--early-stop", choices=["on", "off"], default="on",
+                        help="end phase 2 once its verdict is certain (the campaign's default)")
     args = parser.parse_args()
     campaign = load_campaign("paper")
-    if args.early_stop:
-        campaign = campaign.model_copy(update={
-            "early_stop": campaign.early_stop.model_copy(update={"enabled": True})})
+    campaign = campaign.model_copy(update={"early_stop": campaign.early_stop.model_copy(
+        update={"enabled": args.early_stop == "on"})})
     obj = load_object(args.object)
     points = campaign_points(obj.mesh, campaign)
     by_verdict: dict[str, list[tuple[float, int]]] = collections.defaultdict(list)
@@ -38,7 +38,7 @@ def main() -> None:
             by_verdict[outcome.verdict.value].append((outcome.wall_time_s, outcome.physics_steps))
     everything = [w for rows in by_verdict.values() for w, _ in rows]
     print(f"{args.object}: {args.trials} trials, median {statistics.median(everything):.3f} s "
-          f"wall, total {sum(everything):.1f} s (early stop {'on' if args.early_stop else 'off'})")
+          f"wall, total {sum(everything):.1f} s (early stop {args.early_stop})")
     for verdict, rows in sorted(by_verdict.items()):
         walls = [w for w, _ in rows]
         steps = [s for _, s in rows]

@@ -20,7 +20,11 @@ from softhand.config.hand import load_hand
 
 
 def per_step_us(hand, steps: int) -> tuple[float, float]:
-    """(physics step alone, step plus synergy actuation) in microseconds per step."""
+    """(step with no torque, step plus synergy actuation) in microseconds per step.
+
+    Without torque the hand springs back open onto its joint limits, whose constraints make a
+    step dearer than one of the closing hand.
+    """
     client = new_world(0.001)
     try:
         twin = SoftHandTwin(client, hand)
@@ -48,7 +52,8 @@ def main() -> None:
     args = parser.parse_args()
     hand = load_hand()
     bare, full = zip(*(per_step_us(hand, 5000) for _ in range(args.repeats)), strict=True)
-    print(f"physics step alone:          median {statistics.median(bare):7.1f} us/step")
+    print(f"physics step, no torque (hand back at its joint limits): median "
+          f"{statistics.median(bare):7.1f} us/step")
     print(f"step + synergy actuation:    median {statistics.median(full):7.1f} us/step")
     factors = []
     for _ in range(args.repeats):
