@@ -148,6 +148,8 @@ def prepare_campaign(
                       decompose_convex=factory == DEFAULT_FACTORY)
     record = object_record(obj)
     params = campaign_params(config)
+    if factory != DEFAULT_FACTORY:  # a stand-in trial's results never join a real campaign
+        params["trial_factory"] = factory
     identity = campaign_identity(record, hand.sha256, params, int(config.seed),
                                  str(config.strategy), engine_versions())
     spec = TrialSpec(

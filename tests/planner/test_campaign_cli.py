@@ -388,3 +388,13 @@ def test_second_ctrl_c_aborts_at_once_keeping_what_is_stored(tmp_path, tiny, fak
             break
         assert time.monotonic() < deadline, "worker processes left behind"
         time.sleep(0.1)
+
+
+def test_stand_in_trial_results_never_join_a_real_campaign(tiny, monkeypatch):
+    monkeypatch.delenv(TRIAL_FACTORY_ENV, raising=False)
+    real = prepare_campaign("cup", campaign_ref=tiny)
+    monkeypatch.setenv(TRIAL_FACTORY_ENV, "campaign_fakes:fake_factory")
+    fake = prepare_campaign("cup", campaign_ref=tiny)
+    assert fake.identity != real.identity
+    assert fake.params["trial_factory"] == "campaign_fakes:fake_factory"
+    assert "trial_factory" not in real.params
