@@ -124,6 +124,9 @@ def report(
     object_name: Annotated[
         str | None, typer.Option("--object", help="only this object's campaigns")
     ] = None,
+    campaign_id: Annotated[
+        int | None, typer.Option("--campaign-id", help="only this campaign (ids: see the legend)")
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the numbers as JSON")] = False,
     figure: Annotated[
         Path | None, typer.Option(help="write a Fig. 9 style picture (PNG) of one campaign")
@@ -135,7 +138,7 @@ def report(
     """Print Table I (postures, points, clouds, best cloud) and Table II (CQ, CI, NF).
 
     --figure draws the latest campaign of the object (name it with --object when the
-    database holds several objects).
+    database holds several objects, or pick one campaign with --campaign-id).
 
     Example: softhand report --object cup --figure cup.png --rrd cup.rrd
     """
@@ -151,6 +154,11 @@ def report(
 
     with GraspDB(db, create=False) as store:
         reports = campaign_reports(store, object_name)
+        if campaign_id is not None:
+            reports = [r for r in reports if r.campaign.id == campaign_id]
+            if not reports:
+                known = ", ".join(str(c.id) for c in store.campaigns(object_name))
+                raise ReportError(f"{db}: no campaign {campaign_id} (campaigns: {known})")
         if figure is not None:
             names = {r.campaign.object_name for r in reports}
             if len(names) > 1:

@@ -398,3 +398,18 @@ def test_stand_in_trial_results_never_join_a_real_campaign(tiny, monkeypatch):
     assert fake.identity != real.identity
     assert fake.params["trial_factory"] == "campaign_fakes:fake_factory"
     assert "trial_factory" not in real.params
+
+
+def test_report_of_one_campaign_by_id(tmp_path, tiny, fake_env, capsys):
+    db = tmp_path / "g.sqlite"
+    args = ["plan", "cup", "--campaign", str(tiny), "--workers", "0", "--db", str(db), "--json"]
+    run_json(capsys, *args)
+    second = run_json(capsys, *args, "--seed", "4")["summary"]["campaign_id"]
+    both = run_json(capsys, "report", "--db", str(db), "--json")["campaigns"]
+    assert [c["seed"] for c in both] == [3, 4]
+    (only,) = run_json(capsys, "report", "--db", str(db), "--campaign-id", str(second),
+                       "--json")["campaigns"]
+    assert only == both[1]
+    capsys.readouterr()
+    assert main(["report", "--db", str(db), "--campaign-id", "99"]) == 2
+    assert "no campaign 99" in capsys.readouterr().err
