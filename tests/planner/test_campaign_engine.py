@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from campaign_fakes import fake_spec, fake_verdict, sphere_geometry
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.campaign import (
     InlineExecutor,
@@ -216,3 +218,24 @@ def test_first_stage_only_then_the_clouds_gives_the_full_campaign(tmp_path):
         full = run_campaign(db, cid, g, fake_spec(), InlineExecutor())
         assert full.complete and set(rows_by_key(db, cid)) == expected_keys(g)
         assert full.trials_new == len(expected_keys(g)) - survey.trials_total
+
+
+@settings(max_examples=15, deadline=None)
+@given(stops=st.lists(st.integers(min_value=1, max_value=30), min_size=1, max_size=4))
+def test_any_sequence_of_interruptions_resumes_to_the_reference(tmp_path_factory, stops):
+    g = sphere_geometry()
+    folder = tmp_path_factory.mktemp("resume")
+    with GraspDB(folder / "ref.sqlite") as ref:
+        cid = open_campaign(ref)
+        run_campaign(ref, cid, g, fake_spec(), InlineExecutor())
+        reference = rows_by_key(ref, cid)
+    with GraspDB(folder / "g.sqlite") as db:
+        cid = open_campaign(db)
+        for n in stops:
+            stop = StopFlag()
+            run_campaign(db, cid, g, fake_spec(), InlineExecutor(),
+                         progress=StopAfter(stop, n), stop=stop)
+        final = run_campaign(db, cid, g, fake_spec(), InlineExecutor())
+        assert final.complete
+        assert rows_by_key(db, cid) == reference
+        assert db.count_trials(cid) == len(reference)
