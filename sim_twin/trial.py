@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -181,7 +181,8 @@ class TrialRunner:
             pos = np.array(p.getBasePositionAndOrientation(obj, physicsClientId=client)[0])
             speed = float(np.linalg.norm(p.getBaseVelocity(obj, physicsClientId=client)[0]))
             gap = self._hand_distance(client, twin, obj)
-            contacts = self._contacts(client, twin, obj)
+            points = p.getContactPoints(twin.body, obj, physicsClientId=client)
+            contacts = self._contacts(twin, points)
             in_hand = gap <= timing.in_hand_distance_m
             stable = not dropped and in_hand and speed < timing.speed_tolerance_mps
             if stable:
@@ -194,8 +195,7 @@ class TrialRunner:
             return TrialOutcome(
                 verdict=Verdict.STABLE if stable else Verdict.UNSTABLE,
                 closure_index_pct=twin.closure_index(q),
-                net_force_N=net_force(contacts_force_vectors(client, twin, obj),
-                                      self.obj.mass_kg),
+                net_force_N=net_force(contact_force_vectors(points), self.obj.mass_kg),
                 final_q_rad=dict(zip(twin.joint_names, map(float, q), strict=True)),
                 contacts=contacts,
                 object_displacement_m=float(np.linalg.norm(pos - start_pos)),
@@ -279,14 +279,17 @@ class TrialRunner:
         return vz < 0.0 and self._hand_distance(client, twin, obj) > \
             self.campaign.trial.in_hand_distance_m * 3.0
 
-    def _contacts(self, client: int, twin: SoftHandTwin, obj: int) -> list[Contact]:
+    @staticmethod
+    def _contacts(twin: SoftHandTwin, points: Sequence[tuple]) -> list[Contact]:
+        """Hand-object contact points (from ``getContactPoints(hand, object)``) as records."""
         return [Contact(twin.link_names.get(c[3], str(c[3])), tuple(map(float, c[6])), float(c[9]))
-                for c in p.getContactPoints(twin.body, obj, physicsClientId=client)]
+                for c in points]
 
     def _frame(self, client: int, twin: SoftHandTwin, obj: int, t: float,
                support_present: bool) -> TrialFrame:
+        points = p.getContactPoints(twin.body, obj, physicsClientId=client)
         return TrialFrame(t, object_frame_pose(client, obj), twin.link_poses(),
-                          self._contacts(client, twin, obj), support_present)
+                          self._contacts(twin, points), support_present)
 
 
 def object_frame_pose(client: int, obj: int) -> tuple[np.ndarray, np.ndarray]:
@@ -298,13 +301,11 @@ def object_frame_pose(client: int, obj: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(pos), np.array(quat)
 
 
-def contacts_force_vectors(client: int, twin: SoftHandTwin, obj: int) -> np.ndarray:
-    """(n, 3) contact force vectors on the object (normal plus both friction directions), N."""
-    rows = []
-    for c in p.getContactPoints(twin.body, obj, physicsClientId=client):
-        normal_on_b = np.array(c[7])  # from the hand towards the object
-        f = c[9] * normal_on_b + c[10] * np.array(c[11]) + c[12] * np.array(c[13])
-        rows.append(f)
+def contact_force_vectors(points: Sequence[tuple]) -> np.ndarray:
+    """(n, 3) force vectors on the object (normal plus both friction directions), N, from
+    ``getContactPoints(hand, object)``."""
+    rows = [c[9] * np.array(c[7]) + c[10] * np.array(c[11]) + c[12] * np.array(c[13])
+            for c in points]  # c[7]: contact normal from the hand towards the object
     return np.array(rows).reshape(-1, 3)
 
 
