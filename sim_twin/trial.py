@@ -195,7 +195,7 @@ class TrialRunner:
             return TrialOutcome(
                 verdict=Verdict.STABLE if stable else Verdict.UNSTABLE,
                 closure_index_pct=twin.closure_index(q),
-                net_force_N=net_force(contact_force_vectors(points), self.obj.mass_kg),
+                net_force_N=net_force(link_contact_forces(points), self.obj.mass_kg),
                 final_q_rad=dict(zip(twin.joint_names, map(float, q), strict=True)),
                 contacts=contacts,
                 object_displacement_m=float(np.linalg.norm(pos - start_pos)),
@@ -301,16 +301,25 @@ def object_frame_pose(client: int, obj: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(pos), np.array(quat)
 
 
-def contact_force_vectors(points: Sequence[tuple]) -> np.ndarray:
-    """(n, 3) force vectors on the object (normal plus both friction directions), N, from
-    ``getContactPoints(hand, object)``."""
-    rows = [c[9] * np.array(c[7]) + c[10] * np.array(c[11]) + c[12] * np.array(c[13])
-            for c in points]  # c[7]: contact normal from the hand towards the object
-    return np.array(rows).reshape(-1, 3)
+def link_contact_forces(points: Sequence[tuple]) -> np.ndarray:
+    """(n_links, 3) resultant force (N) of each hand link on the object, from
+    ``getContactPoints(hand, object)``: normal plus both friction directions, summed per link.
+
+    One force per touching link, as the paper's simulator reported one contact force per pair
+    of bodies; a link wedged between two of the object's convex parts would otherwise count
+    two large, opposite forces that cancel on the object.
+    """
+    by_link: dict[int, np.ndarray] = {}
+    for c in points:  # c[7]: contact normal from the hand towards the object
+        f = c[9] * np.array(c[7]) + c[10] * np.array(c[11]) + c[12] * np.array(c[13])
+        by_link[c[3]] = by_link.get(c[3], 0.0) + f
+    return np.array(list(by_link.values())).reshape(-1, 3)
 
 
 def net_force(forces_N: np.ndarray, mass_kg: float) -> float:
     """Eq. 5 of the paper: sqrt(sum_i f_i^T f_i - w^T w), w the object's weight (N).
+
+    ``forces_N`` holds one contact force per row (``link_contact_forces``).
 
     Zero when the contact forces are smaller than the weight (nothing is squeezed).
     """

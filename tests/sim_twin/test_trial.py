@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 from planner.objects import load_object
 from planner.poses import campaign_points, point_poses
 from sim_twin.outcome import Verdict
-from sim_twin.trial import TrialRunner, net_force
+from sim_twin.trial import TrialRunner, link_contact_forces, net_force
 from softhand.cli import main
 from softhand.config.campaign import load_campaign
 from softhand.config.hand import load_hand
@@ -114,6 +114,19 @@ def test_net_force_follows_equation_5():
     weight = 0.5 * 9.81
     assert net_force(forces, 0.5) == pytest.approx(np.sqrt(169 - weight**2))
     assert net_force(np.zeros((0, 3)), 0.5) == 0.0
+
+
+def test_contact_forces_are_one_resultant_per_link():
+    """Two opposite contacts on one link (a wedge) cancel; another link's force stays."""
+
+    def point(link: int, normal, force: float) -> tuple:
+        return (0, 0, 1, link, -1, (0, 0, 0), (0, 0, 0), normal, -0.001, force,
+                0.0, (1, 0, 0), 0.0, (0, 1, 0))
+
+    points = [point(7, (1, 0, 0), 700.0), point(7, (-1, 0, 0), 690.0), point(3, (0, 0, 1), 4.0)]
+    forces = link_contact_forces(points)
+    assert forces.shape == (2, 3)
+    assert np.allclose(sorted(map(tuple, forces)), [(0, 0, 4.0), (10.0, 0, 0)])
 
 
 def test_cli_trial_json_record(capsys):
