@@ -195,7 +195,9 @@ class TrialRunner:
             return TrialOutcome(
                 verdict=Verdict.STABLE if stable else Verdict.UNSTABLE,
                 closure_index_pct=twin.closure_index(q),
-                net_force_N=net_force(link_contact_forces(points), self.obj.mass_kg),
+                # The paper did not measure the palm's force: its NF is the fingers' alone.
+                net_force_N=net_force(link_contact_forces([c for c in points if c[3] != -1]),
+                                      self.obj.mass_kg),
                 final_q_rad=dict(zip(twin.joint_names, map(float, q), strict=True)),
                 contacts=contacts,
                 object_displacement_m=float(np.linalg.norm(pos - start_pos)),
