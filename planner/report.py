@@ -6,7 +6,6 @@ points), so a report never needs the mesh or the simulator.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -236,7 +235,6 @@ def write_figure(db: GraspDB, campaign: CampaignRow, path: str | Path) -> Path:
 def write_rrd(db: GraspDB, campaigns: list[CampaignRow], path: str | Path) -> Path:
     """A rerun recording: each campaign's points and every palm pose as an arrow at
     ``<object>/campaign_<id>/trials/<trial id>``, carrying its verdict and indices."""
-    os.environ.setdefault("RERUN_ANALYTICS", "false")
     import rerun as rr
 
     path = Path(path)

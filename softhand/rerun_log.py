@@ -1,18 +1,16 @@
 """Rerun recordings (.rrd) of twin runs: link poses over time and joint angles as series.
 
-Recordings are written to a file (never streamed, never a viewer spawned); ``rerun FILE`` or
-``softhand view FILE`` opens them. Usage analytics stay off (``RERUN_ANALYTICS=false``).
+Recordings are written to a file: nothing is streamed and no viewer is spawned, so logging
+sends nothing anywhere. ``softhand view FILE`` opens one in the rerun viewer after turning the
+viewer's usage analytics off (``rerun analytics disable``).
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
-
-os.environ.setdefault("RERUN_ANALYTICS", "false")
 
 # Capsules in rerun run along their local z; hand links run along their +y.
 _Z_TO_Y = (-np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5))

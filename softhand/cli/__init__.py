@@ -5,16 +5,12 @@ Exit codes: 0 success, 2 bad input (one line naming the file and field), 1 runti
 
 from __future__ import annotations
 
-import os
 import sys
 from collections.abc import Sequence
 
 import typer
 
 from softhand.errors import InputError, RuntimeFailureError
-
-# Rerun's usage analytics stay off: nothing leaves the machine at run time.
-os.environ.setdefault("RERUN_ANALYTICS", "false")
 
 app = typer.Typer(
     name="softhand",
@@ -55,9 +51,10 @@ def _register_commands() -> None:
         objects,
         sim,
         trial,
+        view,
     )
 
-    for module in (sim, objects, trial, campaign, hand, arm_emulator, motion):
+    for module in (sim, objects, trial, campaign, hand, arm_emulator, motion, view):
         module.register(app)
 
 
