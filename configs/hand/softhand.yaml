@@ -11,7 +11,9 @@
 # Palm frame P: origin at the centre of the palm's inner surface, +z out of the palm, +y from the
 # wrist towards the middle finger, x = y cross z (so the thumb is on +x). The Pisa model's frame
 # has fingers along its z and lateral along its y: here x = Pisa y + 0.0098 (fingers centred on
-# the palm), y = Pisa z - 0.050 (palm centre), z = Pisa x - 0.0067 (bases 10 mm under the surface).
+# the palm), y = Pisa z - 0.050 (palm centre), z = Pisa x - 0.0102: the finger bases 13.5 mm
+# under the palm surface, so that the thumb's knuckle (9 mm above them in the Pisa model) stays
+# inside the paper's 5 mm standoff when the palm faces a flat surface.
 name: pisa-iit-softhand-right
 
 palm:
@@ -34,7 +36,7 @@ rolling_joint:
 # with [PISA]'s ratios (index -0.2, ring 0.2, little 0.4) the fingers close together.
 fingers:
   - name: thumb
-    base_xyz_m: [0.0394, 0.0053, -0.0010]   # [PISA] (0.0057, 0.0296, 0.0553), remapped
+    base_xyz_m: [0.0394, 0.0053, -0.0045]   # [PISA] (0.0057, 0.0296, 0.0553), remapped
     base_rpy_rad: [0.0, 0.0, -1.2]          # pointing out of the palm's side, 20 deg towards y
     abduction_axis: [0.0, 0.0, 1.0]         # swings the thumb towards the fingers
     abduction_limits: {lower_rad: 0.0, upper_rad: 1.571}   # [PISA] thumb knuckle 0..1.571
@@ -43,7 +45,7 @@ fingers:
       - {length_m: 0.009, radius_m: 0.0085, mass_kg: 0.0063}        # [QB] short 6.3 g
       - {length_m: 0.020, radius_m: 0.0085, mass_kg: 0.0090}        # [QB] distal 9 g
   - name: index
-    base_xyz_m: [0.0293, 0.0437, -0.0100]   # [PISA] (-0.0033, 0.0195, 0.0937)
+    base_xyz_m: [0.0293, 0.0437, -0.0135]   # [PISA] (-0.0033, 0.0195, 0.0937)
     base_rpy_rad: [0.0, 0.0, 0.0]
     abduction_axis: [0.0, 0.0, -1.0]
     abduction_limits: {lower_rad: -0.524, upper_rad: 0.524}  # [PISA] +/-0.524
@@ -53,7 +55,7 @@ fingers:
       - {length_m: 0.009, radius_m: 0.0085, mass_kg: 0.0063}        # short: 9 + 13 mm; 6.3 g
       - {length_m: 0.020, radius_m: 0.0085, mass_kg: 0.0090}        # distal; 9 g
   - name: middle
-    base_xyz_m: [0.0098, 0.0507, -0.0100]   # [PISA] (-0.0033, 0, 0.1007)
+    base_xyz_m: [0.0098, 0.0507, -0.0135]   # [PISA] (-0.0033, 0, 0.1007)
     base_rpy_rad: [0.0, 0.0, 0.0]
     abduction_axis: [0.0, 0.0, -1.0]
     abduction_limits: {lower_rad: -0.524, upper_rad: 0.524}
@@ -63,7 +65,7 @@ fingers:
       - {length_m: 0.009, radius_m: 0.0085, mass_kg: 0.0063}
       - {length_m: 0.020, radius_m: 0.0085, mass_kg: 0.0090}
   - name: ring
-    base_xyz_m: [-0.0097, 0.0437, -0.0100]  # [PISA] (-0.0033, -0.0195, 0.0937)
+    base_xyz_m: [-0.0097, 0.0437, -0.0135]  # [PISA] (-0.0033, -0.0195, 0.0937)
     base_rpy_rad: [0.0, 0.0, 0.0]
     abduction_axis: [0.0, 0.0, -1.0]
     abduction_limits: {lower_rad: -0.524, upper_rad: 0.524}
@@ -73,7 +75,7 @@ fingers:
       - {length_m: 0.009, radius_m: 0.0085, mass_kg: 0.0063}
       - {length_m: 0.020, radius_m: 0.0085, mass_kg: 0.0090}
   - name: little
-    base_xyz_m: [-0.0292, 0.0337, -0.0100]  # [PISA] (-0.0033, -0.039, 0.0837)
+    base_xyz_m: [-0.0292, 0.0337, -0.0135]  # [PISA] (-0.0033, -0.039, 0.0837)
     base_rpy_rad: [0.0, 0.0, 0.0]
     abduction_axis: [0.0, 0.0, -1.0]
     abduction_limits: {lower_rad: -0.524, upper_rad: 0.524}

@@ -82,7 +82,7 @@ def test_a_transfer_through_the_object_takes_the_detour_above_the_pre_grasp(scen
     # start with the palm low beside the cup: the direct joint motion sweeps through the cup
     start_pose = np.eye(4)
     start_pose[:3, :3] = np.diag([-1.0, 1.0, -1.0])
-    start_pose[:3, 3] = [0.7, 0.1, 0.1]
+    start_pose[:3, 3] = [0.7, 0.1, 0.08]
     q_start = kin.solve(start_pose, np.array(cell.home_q_rad)).q
     checker.check_segment(Segment("transfer", q_start[None, :], CYCLE))  # the start is clear
     motion = plan_grasp_motion(kin, cell, _top_grasp(cell, 0.105), q_start, checker)

@@ -165,3 +165,22 @@ def test_support_touches_the_object_but_never_the_hand(runner):
         assert abs(resting[2]) < 0.002  # the cup sits on the support, it does not sink
     finally:
         close_world(client)
+
+
+def test_cli_trial_on_a_users_mesh_file(tmp_path, capsys, monkeypatch):
+    """A mesh file with its mass (millimetres scaled to metres) runs like a preset."""
+    import trimesh
+
+    monkeypatch.setenv("SOFTHAND_CACHE", str(tmp_path / "cache"))
+    path = tmp_path / "block.stl"
+    trimesh.creation.box(extents=(50.0, 50.0, 90.0)).export(path)  # millimetres
+    # Palm facing the block's -x side from 5 mm away, fingers up.
+    pose = ["-0.03", "0", "0.045", "0", "0.7071068", "0", "0.7071068"]
+    assert main(["trial", str(path), "--mass-kg", "0.2", "--scale", "0.001", "--pose", *pose,
+                 "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record["verdict"] in {"stable", "unstable"}
+    assert record["physics_steps"] > 0
+    assert main(["trial", str(path), "--mass-kg", "0", "--scale", "0.001",
+                 "--point-index", "0", "--roll", "0"]) == 2
+    assert str(path) in capsys.readouterr().err
