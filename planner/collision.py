@@ -13,6 +13,7 @@ import os
 import tempfile
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 import sim_twin  # noqa: F401  (imports PyBullet without its banner on stdout)
 from planner.arm_model import FLANGE_LINK, arm_urdf, hand_urdf_for, link_name
@@ -41,39 +42,8 @@ class CollisionError(MotionError):
 
 
 def quaternion_xyzw(R: np.ndarray) -> list[float]:
-    """Unit quaternion (x, y, z, w) of a rotation matrix, from its largest component."""
-    t = float(np.trace(R))
-    if t > max(R[0, 0], R[1, 1], R[2, 2]):
-        w = 0.5 * np.sqrt(1.0 + t)
-        x, y, z = (
-            (R[2, 1] - R[1, 2]) / (4 * w),
-            (R[0, 2] - R[2, 0]) / (4 * w),
-            (R[1, 0] - R[0, 1]) / (4 * w),
-        )
-    elif R[0, 0] >= R[1, 1] and R[0, 0] >= R[2, 2]:
-        x = 0.5 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        w, y, z = (
-            (R[2, 1] - R[1, 2]) / (4 * x),
-            (R[0, 1] + R[1, 0]) / (4 * x),
-            (R[0, 2] + R[2, 0]) / (4 * x),
-        )
-    elif R[1, 1] >= R[2, 2]:
-        y = 0.5 * np.sqrt(1.0 - R[0, 0] + R[1, 1] - R[2, 2])
-        w, x, z = (
-            (R[0, 2] - R[2, 0]) / (4 * y),
-            (R[0, 1] + R[1, 0]) / (4 * y),
-            (R[1, 2] + R[2, 1]) / (4 * y),
-        )
-    else:
-        z = 0.5 * np.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
-        w, x, y = (
-            (R[1, 0] - R[0, 1]) / (4 * z),
-            (R[0, 2] + R[2, 0]) / (4 * z),
-            (R[1, 2] + R[2, 1]) / (4 * z),
-        )
-    if w < 0:
-        x, y, z, w = -x, -y, -z, -w
-    return [float(x), float(y), float(z), float(w)]
+    """Unit quaternion (x, y, z, w) of a rotation matrix, w >= 0."""
+    return [float(v) for v in Rotation.from_matrix(R).as_quat(canonical=True)]
 
 
 class CollisionChecker:

@@ -28,22 +28,9 @@ PositiveVec3 = Annotated[list[Positive], Field(min_length=3, max_length=3)]
 
 def rpy_matrix(rpy_rad: list[float] | tuple[float, float, float]) -> np.ndarray:
     """Rotation matrix of URDF roll-pitch-yaw angles (fixed axes x, then y, then z)."""
-    r, p, y = rpy_rad
-    cr, sr, cp, sp, cy, sy = (
-        math.cos(r),
-        math.sin(r),
-        math.cos(p),
-        math.sin(p),
-        math.cos(y),
-        math.sin(y),
-    )
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_euler("xyz", rpy_rad).as_matrix()
 
 
 def transform(xyz_m: list[float], rpy_rad: list[float]) -> np.ndarray:
