@@ -70,29 +70,23 @@ def test_attaching_a_hand_without_palm_link_is_refused():
         attach_hand(robot, "flange", np.eye(4), bad)
 
 
-def test_pybullet_link_states_agree_to_their_single_precision():
+@pytest.mark.parametrize(
+    ("reading", "tolerance", "seed"),
+    [
+        (bullet_link_pose, 1e-6, 7),  # PyBullet's link states: single precision
+        (bullet_chain_pose, 1e-9, 11),  # PyBullet's reading of the URDF chain, in doubles
+    ],
+    ids=["link_states", "urdf_chain"],
+)
+def test_forward_kinematics_agrees_with_pybullet(reading, tolerance, seed):
     arm, cell = lab()
     kin = ArmKinematics(arm, cell.hand_mount.T_flange_P())
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(seed)
     with bullet_body(arm_urdf(arm, cell.hand_mount)) as (client, body):
         for _ in range(200):
             q = rng.uniform(kin.lower, kin.upper)
             for frame in ("flange", "palm"):
                 ours = kin.fk(q, frame)
-                theirs = bullet_link_pose(client, body, frame, arm.joint_names, q)
-                assert np.linalg.norm(ours[:3, 3] - theirs[:3, 3]) < 1e-6
-                assert np.abs(ours[:3, :3] - theirs[:3, :3]).max() < 1e-6
-
-
-def test_forward_kinematics_agrees_with_pybullets_reading_of_the_urdf():
-    arm, cell = lab()
-    kin = ArmKinematics(arm, cell.hand_mount.T_flange_P())
-    rng = np.random.default_rng(11)
-    with bullet_body(arm_urdf(arm, cell.hand_mount)) as (client, body):
-        for _ in range(200):
-            q = rng.uniform(kin.lower, kin.upper)
-            for frame in ("flange", "palm"):
-                ours = kin.fk(q, frame)
-                theirs = bullet_chain_pose(client, body, frame, arm.joint_names, q)
-                assert np.linalg.norm(ours[:3, 3] - theirs[:3, 3]) < 1e-9
-                assert np.abs(ours[:3, :3] - theirs[:3, :3]).max() < 1e-9
+                theirs = reading(client, body, frame, arm.joint_names, q)
+                assert np.linalg.norm(ours[:3, 3] - theirs[:3, 3]) < tolerance
+                assert np.abs(ours[:3, :3] - theirs[:3, :3]).max() < tolerance
