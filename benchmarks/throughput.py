@@ -155,6 +155,38 @@ VARIANTS |= {
         early_stop=ACCEPTED_EARLY_STOP,
     ),
 }
+# Fourth round: per-step costs on top of the campaign files' settings (creation order).
+CAMPAIGN_TIMING = ACCEPTED_TIMING | CREATION_ORDER
+VARIANTS |= {
+    f"accepted_residual_{r:g}": Variant(
+        f"accepted, solver stops once its residual is below {r:g} (PyBullet's default 1e-7)",
+        timing=CAMPAIGN_TIMING | {"solver_residual_threshold": r},
+        early_stop=ACCEPTED_EARLY_STOP,
+    )
+    for r in (1e-5, 1e-4, 1e-3)
+}
+VARIANTS |= {
+    f"accepted_breaking_{1000 * b:g}mm": Variant(
+        f"accepted, contact breaking threshold {1000 * b:g} mm (Bullet's default 20 mm)",
+        timing=CAMPAIGN_TIMING | {"contact_breaking_threshold_m": b},
+        early_stop=ACCEPTED_EARLY_STOP,
+    )
+    for b in (0.005, 0.002)
+}
+VARIANTS |= {
+    f"accepted_residual_{r:g}_breaking_5mm": Variant(
+        f"accepted, solver residual threshold {r:g} and contact breaking threshold 5 mm",
+        timing=CAMPAIGN_TIMING
+        | {"solver_residual_threshold": r, "contact_breaking_threshold_m": 0.005},
+        early_stop=ACCEPTED_EARLY_STOP,
+    )
+    for r in (1e-4, 1e-3)
+}
+VARIANTS["accepted_creation_order_again"] = Variant(
+    "the campaign files' settings again, run beside the fourth round's variants (same load)",
+    timing=CAMPAIGN_TIMING,
+    early_stop=ACCEPTED_EARLY_STOP,
+)
 
 
 def trial_settings(variant: Variant) -> Any:

@@ -162,10 +162,15 @@ class TrialRunner:
         """
         timing = self.settings.timing
         client = self._client
+        engine = {
+            "solver_iterations": timing.solver_iterations,
+            "solver_residual_threshold": timing.solver_residual_threshold,
+            "contact_breaking_threshold_m": timing.contact_breaking_threshold_m,
+        }
         if client is not None and p.isConnected(physicsClientId=client):
-            reset_world(client, timing.time_step_s, solver_iterations=timing.solver_iterations)
+            reset_world(client, timing.time_step_s, **engine)
         else:
-            client = new_world(timing.time_step_s, solver_iterations=timing.solver_iterations)
+            client = new_world(timing.time_step_s, **engine)
             self._client = client
         obj = self._add_object(client)
         support = self._add_support(client)

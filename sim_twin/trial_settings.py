@@ -42,6 +42,12 @@ class TrialTiming(StrictModel):
     # proxies in another order, so the solver sees the contacts in another order and a
     # marginal grasp may end otherwise (docs/campaigns.md, "Throughput").
     collision_groups_order: Literal["creation", "hand_first"] = "creation"
+    # The solver stops before its iterations once the largest velocity error of its
+    # constraints is below this (PyBullet's default 1e-7 almost never stops it early).
+    solver_residual_threshold: Annotated[float, Field(gt=0, le=1.0, allow_inf_nan=False)] = 1e-7
+    # Bullet grows every bounding box by this and keeps contact points up to this far apart
+    # (its default 0.02 m).
+    contact_breaking_threshold_m: Annotated[float, Field(gt=0, le=0.1, allow_inf_nan=False)] = 0.02
 
 
 class EarlyStop(StrictModel):

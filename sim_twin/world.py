@@ -7,21 +7,44 @@ from typing import NamedTuple
 import pybullet as p
 
 GRAVITY_MPS2 = 9.81
+SOLVER_RESIDUAL_THRESHOLD = 1e-7
+"""PyBullet's own default: the solver runs all its iterations unless the largest velocity
+error of the constraints falls below this first."""
+CONTACT_BREAKING_THRESHOLD_M = 0.02
+"""Bullet's own default: every AABB is grown by it and contact points up to it apart are kept."""
 
 
-def new_world(time_step_s: float, gravity: bool = True, solver_iterations: int = 50) -> int:
+def new_world(
+    time_step_s: float,
+    gravity: bool = True,
+    solver_iterations: int = 50,
+    solver_residual_threshold: float = SOLVER_RESIDUAL_THRESHOLD,
+    contact_breaking_threshold_m: float = CONTACT_BREAKING_THRESHOLD_M,
+) -> int:
     """Connect a fresh DIRECT (no GUI) PyBullet client; returns its client id.
 
     One client per worker process: PyBullet DIRECT is single-threaded and deterministic, so
     the same inputs give bit-identical results.
     """
     client = p.connect(p.DIRECT)
-    _configure(client, time_step_s, gravity, solver_iterations)
+    _configure(
+        client,
+        time_step_s,
+        gravity,
+        solver_iterations,
+        solver_residual_threshold,
+        contact_breaking_threshold_m,
+    )
     return client
 
 
 def reset_world(
-    client: int, time_step_s: float, gravity: bool = True, solver_iterations: int = 50
+    client: int,
+    time_step_s: float,
+    gravity: bool = True,
+    solver_iterations: int = 50,
+    solver_residual_threshold: float = SOLVER_RESIDUAL_THRESHOLD,
+    contact_breaking_threshold_m: float = CONTACT_BREAKING_THRESHOLD_M,
 ) -> None:
     """Empty a client made by ``new_world`` and set it up again as ``new_world`` would.
 
@@ -30,15 +53,33 @@ def reset_world(
     (tests/sim_twin/test_trial.py checks it, ``benchmarks/throughput.py order-check`` on more).
     """
     p.resetSimulation(physicsClientId=client)
-    _configure(client, time_step_s, gravity, solver_iterations)
+    _configure(
+        client,
+        time_step_s,
+        gravity,
+        solver_iterations,
+        solver_residual_threshold,
+        contact_breaking_threshold_m,
+    )
 
 
-def _configure(client: int, time_step_s: float, gravity: bool, solver_iterations: int) -> None:
+def _configure(
+    client: int,
+    time_step_s: float,
+    gravity: bool,
+    solver_iterations: int,
+    solver_residual_threshold: float,
+    contact_breaking_threshold_m: float,
+) -> None:
+    # Both thresholds are always given, their defaults too: Bullet keeps the contact breaking
+    # threshold in a process-wide variable, so a world must not inherit the last one's.
     p.setTimeStep(time_step_s, physicsClientId=client)
     p.setGravity(0.0, 0.0, -GRAVITY_MPS2 if gravity else 0.0, physicsClientId=client)
     p.setPhysicsEngineParameter(
         deterministicOverlappingPairs=1,
         numSolverIterations=solver_iterations,
+        solverResidualThreshold=solver_residual_threshold,
+        contactBreakingThreshold=contact_breaking_threshold_m,
         physicsClientId=client,
     )
 
