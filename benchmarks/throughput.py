@@ -182,6 +182,14 @@ VARIANTS |= {
     )
     for r in (1e-4, 1e-3)
 }
+VARIANTS |= {
+    f"accepted_hull_cap_{cap}": Variant(
+        f"accepted, at most {cap} vertices per convex part of the object",
+        timing=CAMPAIGN_TIMING | {"hull_vertex_cap": cap},
+        early_stop=ACCEPTED_EARLY_STOP,
+    )
+    for cap in (32, 16)
+}
 VARIANTS["accepted_creation_order_again"] = Variant(
     "the campaign files' settings again, run beside the fourth round's variants (same load)",
     timing=CAMPAIGN_TIMING,

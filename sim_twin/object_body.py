@@ -18,6 +18,7 @@ from typing import Protocol
 import numpy as np
 import pybullet as p
 import trimesh
+from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.transform import Rotation
 
 OBJECT_COLLISION_MARGIN_M = 0.0
@@ -38,12 +39,60 @@ class ObjectLike(Protocol):
     inertia_kg_m2: np.ndarray
 
 
-def write_parts_obj(parts: Sequence[np.ndarray], path: str) -> None:
-    """Writes the convex hull of every part (vertices in m) as its own object of one OBJ file."""
+def capped_hull_vertices(vertices: np.ndarray, cap: int) -> np.ndarray:
+    """At most ``cap`` of a hull's vertices whose hull is closest to it (``cap`` >= 4).
+
+    Quickhull stopped early: from the extreme points, the vertex farthest outside the hull
+    of those kept so far is added until ``cap`` are kept. The result lies inside the full
+    hull; ``hull_shrink_m`` says by how much.
+    """
+    points = np.asarray(vertices, dtype=float)
+    if len(points) <= cap:
+        return points
+    keep: list[int] = []
+    for axis in range(3):  # the extremes along each axis (at most 6, usually a solid)
+        for index in (int(points[:, axis].argmin()), int(points[:, axis].argmax())):
+            if index not in keep:
+                keep.append(index)
+    keep = keep[:cap]
+    while len(keep) < cap:
+        try:
+            planes = ConvexHull(points[keep]).equations  # outward normal n, offset d: n.x + d
+        except QhullError:  # the kept points are still flat: add the farthest from their mean
+            far = np.linalg.norm(points - points[keep].mean(axis=0), axis=1)
+            far[keep] = -1.0
+            keep.append(int(far.argmax()))
+            continue
+        outside = (points @ planes[:, :3].T + planes[:, 3]).max(axis=1)
+        outside[keep] = -np.inf
+        best = int(outside.argmax())
+        if outside[best] <= 0.0:
+            break
+        keep.append(best)
+    return points[keep]
+
+
+def hull_shrink_m(vertices: np.ndarray, kept: np.ndarray) -> float:
+    """How far the hull of ``kept`` lies inside the hull of ``vertices`` at most (m)."""
+    points = np.asarray(vertices, dtype=float)
+    planes = ConvexHull(np.asarray(kept, dtype=float)).equations
+    return float(max(0.0, (points @ planes[:, :3].T + planes[:, 3]).max()))
+
+
+def write_parts_obj(
+    parts: Sequence[np.ndarray], path: str, hull_vertex_cap: int | None = None
+) -> None:
+    """Writes the convex hull of every part (vertices in m) as its own object of one OBJ file.
+
+    ``hull_vertex_cap``: each hull keeps at most that many of its vertices
+    (``capped_hull_vertices``); None keeps them all.
+    """
     lines: list[str] = []
     first_vertex = 1
     for i, vertices in enumerate(parts):
         hull = trimesh.convex.convex_hull(np.asarray(vertices, dtype=float))
+        if hull_vertex_cap is not None and len(hull.vertices) > hull_vertex_cap:
+            hull = trimesh.convex.convex_hull(capped_hull_vertices(hull.vertices, hull_vertex_cap))
         lines.append(f"o part{i}")
         lines += [f"v {x!r} {y!r} {z!r}" for x, y, z in hull.vertices.tolist()]
         lines += [
@@ -58,13 +107,14 @@ def write_parts_obj(parts: Sequence[np.ndarray], path: str) -> None:
 class ObjectBodyFactory:
     """Writes an object's convex parts once and creates its body in any PyBullet world."""
 
-    def __init__(self, obj: ObjectLike) -> None:
+    def __init__(self, obj: ObjectLike, hull_vertex_cap: int | None = None) -> None:
+        """``hull_vertex_cap``: at most that many vertices per hull (None: all of them)."""
         if not obj.convex_parts:
             raise ValueError(f"object {obj.name!r} has no convex parts for the dynamics")
         self.obj = obj
         self._folder = tempfile.TemporaryDirectory(prefix="softhand-object-")
         self.parts_file = os.path.join(self._folder.name, "parts.obj")
-        write_parts_obj(obj.convex_parts, self.parts_file)
+        write_parts_obj(obj.convex_parts, self.parts_file, hull_vertex_cap)
         self.n_parts = len(obj.convex_parts)
         inertia = np.asarray(obj.inertia_kg_m2, dtype=float)
         principal, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))

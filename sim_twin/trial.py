@@ -118,7 +118,7 @@ class TrialRunner:
         self.hand = hand
         self.obj = obj
         self.settings = settings
-        self._bodies = ObjectBodyFactory(obj)
+        self._bodies = ObjectBodyFactory(obj, settings.timing.hull_vertex_cap)
         self._min_z = self._bodies.min_z_m
         self._client: int | None = None
 

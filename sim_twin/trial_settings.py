@@ -48,6 +48,9 @@ class TrialTiming(StrictModel):
     # Bullet grows every bounding box by this and keeps contact points up to this far apart
     # (its default 0.02 m).
     contact_breaking_threshold_m: Annotated[float, Field(gt=0, le=0.1, allow_inf_nan=False)] = 0.02
+    # At most this many vertices per convex part of the object (the hull of a chosen subset,
+    # inside the full one: sim_twin.object_body.capped_hull_vertices); None keeps all.
+    hull_vertex_cap: Annotated[int, Field(ge=4, le=10000)] | None = None
 
 
 class EarlyStop(StrictModel):
