@@ -750,6 +750,55 @@ def profile(args: argparse.Namespace) -> int:
     return 0
 
 
+def paired(args: argparse.Namespace) -> int:
+    """CPU seconds of several variants on the same attempts, taken in turn in one process.
+
+    Each attempt runs under every variant one after the other (the order turning round from
+    one attempt to the next), so a change of the machine's load falls on all of them alike:
+    on a shared machine the CPU seconds of one run and of another made minutes later differ by
+    up to 25 % for the same settings. Prints CPU s per attempt and per physics step.
+    """
+    import sim_twin  # noqa: F401
+    from sim_twin.hand_config import load_hand
+    from sim_twin.trial import TrialRunner
+
+    data = json.loads(args.reference.read_text(encoding="utf-8"))
+    for name in args.variants:
+        if name not in VARIANTS:
+            print(f"unknown variant {name!r} (see compare --list)", file=sys.stderr)
+            return 2
+    hand = load_hand()
+    cpu = dict.fromkeys(args.variants, 0.0)
+    steps = dict.fromkeys(args.variants, 0)
+    n = 0
+    for obj_name in args.objects or PRESETS:
+        rows = [r for r in data["attempts"] if r["object"] == obj_name][: args.limit]
+        runners = {}
+        for name in args.variants:
+            variant = VARIANTS[name]
+            obj = load_trial_object(obj_name, variant.decomposition_threshold)
+            runners[name] = TrialRunner(hand, obj, trial_settings(variant))
+        for i, row in enumerate(rows):
+            turn = i % len(args.variants)
+            for name in args.variants[turn:] + args.variants[:turn]:
+                cpu0 = time.process_time()
+                outcome = runners[name].run(np.array(row["T_O_P"], dtype=float))
+                cpu[name] += time.process_time() - cpu0
+                steps[name] += outcome.physics_steps
+            n += 1
+        for runner in runners.values():
+            runner.close()
+    first = args.variants[0]
+    print(f"{n} attempts, load average now {os.getloadavg()[0]:.1f}")
+    for name in args.variants:
+        print(
+            f"  {name:<40} {cpu[name] / n:.4f} CPU s per attempt, "
+            f"{1e6 * cpu[name] / max(steps[name], 1):.0f} us per step, "
+            f"{steps[name] / n:.0f} steps; {cpu[first] / max(cpu[name], 1e-9):.3f}x of {first}"
+        )
+    return 0
+
+
 def _outcome_record(outcome: Any) -> str:
     """Everything an outcome holds but its wall time, as text: equal only if bit-identical."""
     data = outcome.to_json()
@@ -884,6 +933,10 @@ def main() -> int:
         default=0,
         help="cProfile entries to print (0: none; the parts then lack its overhead)",
     )
+    par = sub.add_parser("paired", help="CPU of variants on the same attempts, in turn")
+    par.add_argument("variants", nargs="+")
+    par.add_argument("--limit", type=int, default=5, help="attempts per preset")
+    par.add_argument("--objects", nargs="*", default=None)
     odr = sub.add_parser("order-check", help="a reused connection against a new one per attempt")
     odr.add_argument("variant", nargs="?", default="accepted_creation_order")
     odr.add_argument("--limit", type=int, default=5, help="attempts per preset")
@@ -911,6 +964,8 @@ def main() -> int:
         return profile(args)
     if args.command == "trace":
         return trace(args)
+    if args.command == "paired":
+        return paired(args)
     if args.command == "order-check":
         return order_check(args)
     return setup_share(args)
