@@ -190,6 +190,25 @@ VARIANTS |= {
     )
     for cap in (32, 16)
 }
+VARIANTS |= {
+    f"accepted_residual_1e-4_hull_cap_{cap}": Variant(
+        f"accepted, solver residual threshold 1e-4 and at most {cap} vertices per convex part",
+        timing=CAMPAIGN_TIMING | {"solver_residual_threshold": 1e-4, "hull_vertex_cap": cap},
+        early_stop=ACCEPTED_EARLY_STOP,
+    )
+    for cap in (32, 16)
+}
+VARIANTS["accepted_residual_1e-4_breaking_5mm_hull_cap_32"] = Variant(
+    "accepted, solver residual threshold 1e-4, contact breaking threshold 5 mm, at most 32"
+    " vertices per convex part",
+    timing=CAMPAIGN_TIMING
+    | {
+        "solver_residual_threshold": 1e-4,
+        "contact_breaking_threshold_m": 0.005,
+        "hull_vertex_cap": 32,
+    },
+    early_stop=ACCEPTED_EARLY_STOP,
+)
 VARIANTS["accepted_creation_order_again"] = Variant(
     "the campaign files' settings again, run beside the fourth round's variants (same load)",
     timing=CAMPAIGN_TIMING,
