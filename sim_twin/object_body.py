@@ -18,7 +18,7 @@ from typing import Protocol
 import numpy as np
 import pybullet as p
 import trimesh
-from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 OBJECT_COLLISION_MARGIN_M = 0.0
@@ -42,33 +42,35 @@ class ObjectLike(Protocol):
 def capped_hull_vertices(vertices: np.ndarray, cap: int) -> np.ndarray:
     """At most ``cap`` of a hull's vertices whose hull is closest to it (``cap`` >= 4).
 
-    Quickhull stopped early: from the extreme points, the vertex farthest outside the hull
-    of those kept so far is added until ``cap`` are kept. The result lies inside the full
-    hull; ``hull_shrink_m`` says by how much.
+    Quickhull stopped early: from a first tetrahedron of far-apart points, the vertex
+    farthest outside the hull of those kept so far is added until ``cap`` are kept (of equally
+    far ones, the farthest from the kept points' mean, so a box keeps its corners). The result
+    lies inside the full hull; ``hull_shrink_m`` says by how much.
     """
     points = np.asarray(vertices, dtype=float)
     if len(points) <= cap:
         return points
-    keep: list[int] = []
-    for axis in range(3):  # the extremes along each axis (at most 6, usually a solid)
-        for index in (int(points[:, axis].argmin()), int(points[:, axis].argmax())):
-            if index not in keep:
-                keep.append(index)
-    keep = keep[:cap]
+    centre = points.mean(axis=0)
+    keep = [int(np.linalg.norm(points - centre, axis=1).argmax())]
+    keep.append(int(np.linalg.norm(points - points[keep[0]], axis=1).argmax()))
+    axis = points[keep[1]] - points[keep[0]]
+    axis /= np.linalg.norm(axis)
+    off_line = points - points[keep[0]]
+    off_line -= np.outer(off_line @ axis, axis)
+    keep.append(int(np.linalg.norm(off_line, axis=1).argmax()))
+    normal = np.cross(axis, points[keep[2]] - points[keep[0]])
+    normal /= np.linalg.norm(normal)
+    keep.append(int(np.abs((points - points[keep[0]]) @ normal).argmax()))
+    tie_m = 1e-9 * float(np.ptp(points, axis=0).max())
     while len(keep) < cap:
-        try:
-            planes = ConvexHull(points[keep]).equations  # outward normal n, offset d: n.x + d
-        except QhullError:  # the kept points are still flat: add the farthest from their mean
-            far = np.linalg.norm(points - points[keep].mean(axis=0), axis=1)
-            far[keep] = -1.0
-            keep.append(int(far.argmax()))
-            continue
+        planes = ConvexHull(points[keep]).equations  # outward normal n, offset d: n.x + d
         outside = (points @ planes[:, :3].T + planes[:, 3]).max(axis=1)
         outside[keep] = -np.inf
-        best = int(outside.argmax())
-        if outside[best] <= 0.0:
+        if outside.max() <= tie_m:
             break
-        keep.append(best)
+        near_best = np.flatnonzero(outside >= outside.max() - tie_m)
+        spread = np.linalg.norm(points[near_best] - points[keep].mean(axis=0), axis=1)
+        keep.append(int(near_best[spread.argmax()]))
     return points[keep]
 
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
-from sim_twin.object_body import ObjectBodyFactory
+from sim_twin.object_body import ObjectBodyFactory, capped_hull_vertices, hull_shrink_m
 
 N_PARTS = 20
 PITCH_M = 0.05
@@ -82,3 +82,50 @@ def test_the_collision_surface_is_the_mesh_surface():
         factory.close()
     assert gaps_m and max(abs(g) for g in gaps_m) < 1e-4  # resting on it, not sunk into it
     assert abs(tip_gap_m - 0.003) < 1e-4
+
+
+def test_a_vertex_cap_keeps_the_corners_of_a_box_and_drops_points_on_its_faces():
+    """A 20 x 40 x 60 mm box given with 50 extra points on its faces: capped at 8 vertices,
+    the hull is the box itself (its 8 corners), nothing lost; capped at 6, it lies inside."""
+    rng = np.random.default_rng(3)
+    half_m = np.array([0.01, 0.02, 0.03])
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    on_faces = rng.uniform(-1, 1, (50, 3))
+    on_faces[np.arange(50), rng.integers(0, 3, 50)] = rng.choice([-1.0, 1.0], 50)
+    points = np.vstack([on_faces, corners]) * half_m
+    kept = capped_hull_vertices(points, 8)
+    assert len(kept) == 8
+    assert sorted(map(tuple, np.round(kept / half_m))) == sorted(map(tuple, corners))
+    assert hull_shrink_m(points, kept) < 1e-12
+    fewer = capped_hull_vertices(points, 6)
+    assert len(fewer) == 6
+    assert hull_shrink_m(points, fewer) > 0.005  # two corners cut off: mm, not nothing
+    assert capped_hull_vertices(points[:5], 8).shape == (5, 3)  # fewer than the cap: as given
+
+
+def test_a_capped_body_has_at_most_the_cap_of_vertices_per_part():
+    """The body PyBullet builds from a capped factory's file has no part above the cap."""
+    rng = np.random.default_rng(4)
+    ball = rng.normal(size=(300, 3))
+    ball = 0.03 * ball / np.linalg.norm(ball, axis=1, keepdims=True)  # 300 points on a sphere
+
+    @dataclass
+    class Ball(RowOfCubes):
+        name: str = "ball"
+
+        def __post_init__(self) -> None:
+            self.convex_parts = (ball,)
+            self.inertia_kg_m2 = np.eye(3) * 1e-5
+
+    full = ObjectBodyFactory(Ball())
+    capped = ObjectBodyFactory(Ball(), hull_vertex_cap=24)
+    try:
+        counts = {}
+        for name, factory in (("full", full), ("capped", capped)):
+            with open(factory.parts_file, encoding="utf-8") as f:
+                counts[name] = sum(1 for line in f if line.startswith("v "))
+    finally:
+        full.close()
+        capped.close()
+    assert counts["full"] == 300
+    assert counts["capped"] == 24
