@@ -376,3 +376,45 @@ def test_a_creeping_hand_is_not_at_rest(cup, campaign):
             assert r._crept(client, twin, obj, (q, moved))
         finally:
             close_world(client)
+
+
+def test_engine_thresholds_default_to_pybullets_own_and_reach_the_engine(
+    cup, campaign, monkeypatch
+):
+    """The solver's residual threshold and the contact breaking threshold are always handed to
+    PyBullet: their defaults give the side grasp exactly as a world that never sets them (the
+    engine's own defaults, the behaviour before they were settings), and a coarse residual
+    threshold changes the result."""
+    import pybullet as p
+
+    import sim_twin.world as world
+    from sim_twin.trial_settings import TrialTiming
+
+    point, normal = cup_side_point(cup, 1 / 3)
+    pose = surface_palm_poses(point[None], normal[None], standoff_m=0.005, n_rolls=8)[0][0]
+    defaults = TrialTiming()
+    assert defaults.solver_residual_threshold == 1e-7
+    assert defaults.contact_breaking_threshold_m == 0.02
+    settings = _settings(  # the campaign's settings but these two, whatever it chose for them
+        campaign,
+        solver_residual_threshold=defaults.solver_residual_threshold,
+        contact_breaking_threshold_m=defaults.contact_breaking_threshold_m,
+    )
+    given = p.setPhysicsEngineParameter
+
+    def without_thresholds(**kwargs):
+        kwargs.pop("solverResidualThreshold", None)
+        kwargs.pop("contactBreakingThreshold", None)
+        return given(**kwargs)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(world.p, "setPhysicsEngineParameter", without_thresholds)
+        with TrialRunner(load_hand(), cup, settings) as untouched:
+            engine_default = untouched.run(pose)
+    with TrialRunner(load_hand(), cup, settings) as explicit:
+        written_out = explicit.run(pose)
+    coarse_settings = _settings(campaign, solver_residual_threshold=1e-2)
+    with TrialRunner(load_hand(), cup, coarse_settings) as coarse:
+        coarse_outcome = coarse.run(pose)
+    assert _record(written_out) == _record(engine_default)
+    assert _record(coarse_outcome) != _record(engine_default)
