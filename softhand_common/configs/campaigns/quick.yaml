@@ -25,10 +25,15 @@ trial:
   # Issue 17 (docs/campaigns.md, "Throughput"): a 2 ms step and broadphase collision groups,
   # with phase 1 ending at rest below, agreed with the 1 ms reference set on 398 of 400
   # verdicts at 2.49x less CPU per attempt (objects without the collision margin; 399 and
-  # 2.84x on the hand before; benchmarks/throughput.py). A 2.5 ms step gave 2.87x, and the twin
-  # cell's 2 ms FRI period needs a whole number of steps. These fields are in the campaign identity.
+  # 2.84x on the hand before; benchmarks/throughput.py). The solver's residual threshold of
+  # 1e-4 (fourth round) lets it stop before its 50 iterations: the same 398 of 400 verdicts,
+  # 3.0x less CPU than the reference on the same attempts. A 2.5 ms step gave 2.87x, and the
+  # twin cell's 2 ms FRI period needs a whole number of steps. These fields are in the
+  # campaign identity.
   time_step_s: 0.002
   solver_iterations: 50
+  solver_residual_threshold: 1.0e-4   # PyBullet's default 1e-7 almost never stops it early
+  contact_breaking_threshold_m: 0.02  # Bullet's default; 5 mm changed more verdicts
   collision_groups: true
   collision_groups_order: creation   # bit-identical to the pair filter (docs/campaigns.md)
 # Early stop ends phase 2 once its verdict is certain; it agreed with full-length runs on 200
