@@ -72,6 +72,8 @@ class CellWorld:
 
     ``physics`` is the grasp trial's timing (its step and solver iterations; the phases are
     not used), so that a grasp closes and holds here as it did in the campaign that chose it.
+    Its solver residual and contact breaking thresholds are not taken: the cell keeps
+    PyBullet's defaults (docs/twin_cell.md).
     """
 
     def __init__(
