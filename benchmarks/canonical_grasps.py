@@ -2,6 +2,8 @@
 
 Run: .venv/bin/python benchmarks/canonical_grasps.py [--shapes ball65 ball100 bottle box]
      [--campaign-attempts 400] [--hand softhand] [--json out.json]
+     [--actuation torque|position [--position-ramp-s S] [--current-limit-mA I]]
+     [--support-rolling-friction R] [--support-spinning-friction S]
 
 Generates the four canonical shapes (planner.canonical) as mesh files in a temporary folder,
 runs the grasp trial at every power-grasp pose of each and then the paper campaign's first
@@ -9,10 +11,23 @@ stage (its 50 points x 8 rolls, or the first ``--campaign-attempts`` of them; 0 
 prints per shape: the stable share at the power poses and in the campaign, the closure index
 and the contacts per finger at the end of each power-pose trial. It asserts nothing.
 
+Experiments of issue 13 (docs/twin.md), none of them the model's default:
+``--actuation position`` closes the hand as the real firmware does in position mode: the
+firmware's position loop (``softhand_hw.emulator.plant.PositionLoop``, through the twin cell's
+``TwinHandPlant``) drives the tendon to the hand's full closure along a ramp of
+``--position-ramp-s`` (default: the closing profile's length) under the board's current limit,
+so the tendon keeps pulling while fingers are blocked; ``torque`` is the trial's closing
+profile. ``--support-rolling-friction`` / ``--support-spinning-friction`` set the support's
+PyBullet rolling/spinning friction (Bullet combines them with the object's lateral friction:
+the support-object value is the given one times the object's friction), a property of the
+trial setup, not of the hand.
+
 The --json file holds one object per shape: ``name``, ``mass_kg``, ``power`` (a list of
 ``label``, ``verdict``, ``reason``, ``closure_index_pct``, ``contacts`` (finger -> contact
 points), ``cpu_s``), ``power_stable``, ``power_attempts``, ``campaign_stable``,
-``campaign_feasible``, ``campaign_attempts`` and ``cpu_s`` (CPU seconds for the shape).
+``campaign_feasible``, ``campaign_attempts`` and ``cpu_s`` (CPU seconds for the shape). With
+``--actuation position`` each power row also has ``eta_end_Nm`` and ``eta_max_Nm`` (the synergy
+torque at the end and its peak, N m).
 """
 
 from __future__ import annotations
@@ -21,21 +36,129 @@ import argparse
 import json
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+import pybullet as p
 
 import sim_twin  # noqa: F401  (quiet PyBullet import)
 from descriptions.objects import load_object
 from planner.campaign_config import load_campaign
 from planner.canonical import CANONICAL_SHAPES, contacts_per_finger, power_poses
 from planner.poses import campaign_points, point_poses
-from sim_twin.hand_config import load_hand
+from sim_twin.cell.hand_plant import TwinHandPlant
+from sim_twin.hand import SoftHandTwin
+from sim_twin.hand_config import HandConfig, load_hand
 from sim_twin.outcome import Verdict
-from sim_twin.trial import TrialRunner
+from sim_twin.trial import TrialObjectLike, TrialRunner
+from sim_twin.trial_settings import TrialSettings
+from softhand_hw.emulator.plant import MotorCommand, PositionLoop
+from softhand_hw.protocol import ControlMode
 
 
-def run_shape(shape_name: str, hand_name: str, campaign_attempts: int) -> dict[str, Any]:
+@dataclass(frozen=True)
+class Experiment:
+    """How the trial departs from the campaign's: actuation and the support's friction."""
+
+    actuation: str = "torque"  # or "position"
+    position_ramp_s: float | None = None  # None: the closing profile's length
+    current_limit_mA: float = 1500.0
+    support_rolling_friction: float | None = None
+    support_spinning_friction: float | None = None
+
+
+class PositionActuation:
+    """The firmware's position mode on one trial's hand: the target ramps to full closure.
+
+    Replaces the twin's ``apply_synergy`` so that every physics step takes ``eta`` from the
+    position loop (current-limited) instead of the closing profile; the step count gives time.
+    """
+
+    def __init__(
+        self, twin: SoftHandTwin, hand: HandConfig, experiment: Experiment, dt_s: float
+    ) -> None:
+        self.twin = twin
+        # The firmware's loop gains without its damping term: that term acts on the motor's
+        # speed, and the twin has no motor inertia between it and the fingers, so on the
+        # hand's own speed it chatters (eta on and off every 2 ms step). The joints' damping
+        # stays.
+        self.plant = TwinHandPlant(hand, position_loop=PositionLoop(kd_mA_s_per_tick=0.0))
+        self.plant.dt_s = dt_s  # the loop integrates over the trial's step
+        ramp_s = experiment.position_ramp_s
+        self.ramp_s = hand.closing_profile.time_s[-1] if ramp_s is None else ramp_s
+        self.limit_mA = experiment.current_limit_mA
+        self.dt_s = self.plant.dt_s
+        self.steps = 0
+        self.eta_Nm = 0.0
+        self.eta_max_Nm = 0.0
+        self._apply = twin.apply_synergy
+        twin.apply_synergy = self.apply  # type: ignore[method-assign]
+
+    def apply(self, eta_Nm: float, state: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """This step's torque from the position loop; the profile's ``eta_Nm`` is unused."""
+        del eta_Nm
+        q_half, dq_half = self.twin.half_state() if state is None else state
+        M = self.twin.half_to_hand
+        self.steps += 1
+        fraction = min(1.0, self.steps * self.dt_s / self.ramp_s) if self.ramp_s > 0 else 1.0
+        command = MotorCommand(
+            active=True,
+            mode=ControlMode.POSITION,
+            position_ticks=fraction * self.plant.full_closure_ticks,
+            current_limit_mA=self.limit_mA,
+        )
+        self.plant.step(command)
+        self.eta_Nm = self.plant.advance(M @ q_half, M @ dq_half)
+        self.eta_max_Nm = max(self.eta_max_Nm, self.eta_Nm)
+        self._apply(self.eta_Nm, (q_half, dq_half))
+
+
+class ExperimentRunner(TrialRunner):
+    """The campaign's trial with an ``Experiment``'s actuation and support friction."""
+
+    def __init__(
+        self,
+        hand: HandConfig,
+        obj: TrialObjectLike,
+        settings: TrialSettings,
+        experiment: Experiment,
+    ) -> None:
+        super().__init__(hand, obj, settings)
+        self.experiment = experiment
+        self.actuation: PositionActuation | None = None
+
+    def _add_support(self, client: int) -> int:
+        body = super()._add_support(client)
+        e = self.experiment
+        extra = {}
+        if e.support_rolling_friction is not None:
+            extra["rollingFriction"] = e.support_rolling_friction
+        if e.support_spinning_friction is not None:
+            extra["spinningFriction"] = e.support_spinning_friction
+        if extra:
+            p.changeDynamics(body, -1, physicsClientId=client, **extra)
+        return body
+
+    def build_scene(self, T_O_P: np.ndarray) -> tuple[int, SoftHandTwin, int, int]:
+        client, twin, obj, support = super().build_scene(T_O_P)
+        self.actuation = None
+        if self.experiment.actuation == "position":
+            self.actuation = PositionActuation(
+                twin, self.hand, self.experiment, self.settings.timing.time_step_s
+            )
+        return client, twin, obj, support
+
+
+def run_shape(
+    shape_name: str,
+    hand_name: str,
+    campaign_attempts: int,
+    experiment: Experiment | None = None,
+) -> dict[str, Any]:
     """Power poses then the campaign's first stage on one generated shape."""
+    experiment = experiment or Experiment()
     shape = next(s for s in CANONICAL_SHAPES if s.name == shape_name)
     paper = load_campaign("paper")
     hand = load_hand(hand_name)
@@ -43,20 +166,22 @@ def run_shape(shape_name: str, hand_name: str, campaign_attempts: int) -> dict[s
     with tempfile.TemporaryDirectory(prefix="canonical-") as folder:
         obj = load_object(shape.write(Path(folder)), mass_kg=shape.mass_kg, cache=Path(folder))
         rows = []
-        with TrialRunner(hand, obj, paper.trial_settings) as runner:
+        with ExperimentRunner(hand, obj, paper.trial_settings, experiment) as runner:
             for pose in power_poses(shape):
                 t0 = time.process_time()
                 out = runner.run(pose.T_O_P)
-                rows.append(
-                    {
-                        "label": pose.label,
-                        "verdict": out.verdict.value,
-                        "reason": out.reason,
-                        "closure_index_pct": out.closure_index_pct,
-                        "contacts": contacts_per_finger([c.link for c in out.contacts]),
-                        "cpu_s": time.process_time() - t0,
-                    }
-                )
+                row: dict[str, Any] = {
+                    "label": pose.label,
+                    "verdict": out.verdict.value,
+                    "reason": out.reason,
+                    "closure_index_pct": out.closure_index_pct,
+                    "contacts": contacts_per_finger([c.link for c in out.contacts]),
+                    "cpu_s": time.process_time() - t0,
+                }
+                if runner.actuation is not None:
+                    row["eta_end_Nm"] = runner.actuation.eta_Nm
+                    row["eta_max_Nm"] = runner.actuation.eta_max_Nm
+                rows.append(row)
             stable = feasible = tried = 0
             if campaign_attempts > 0:
                 points = campaign_points(obj.mesh, paper)
@@ -89,7 +214,8 @@ def print_shape(result: dict[str, Any]) -> None:
         c = r["contacts"]
         counts = "/".join(str(c[k]) for k in ("thumb", "index", "middle", "ring", "little", "palm"))
         ci = "-" if r["closure_index_pct"] is None else f"{r['closure_index_pct']:.1f}"
-        print(f"  {r['label']:<18}{r['verdict']:<11}{ci:>6}  {counts:<24} {r['reason']}")
+        eta = f" (eta end {r['eta_end_Nm']:.3f} N m)" if "eta_end_Nm" in r else ""
+        print(f"  {r['label']:<18}{r['verdict']:<11}{ci:>6}  {counts:<24} {r['reason']}{eta}")
     n = result["power_attempts"]
     print(
         f"  power poses: {result['power_stable']}/{n} stable "
@@ -111,14 +237,32 @@ def main() -> None:
     parser.add_argument("--campaign-attempts", type=int, default=400)
     parser.add_argument("--hand", default="softhand", help="hand preset name or YAML file")
     parser.add_argument("--json", type=Path, default=None, help="write the results here")
+    parser.add_argument("--actuation", choices=("torque", "position"), default="torque")
+    parser.add_argument("--position-ramp-s", type=float, default=None)
+    parser.add_argument("--current-limit-mA", type=float, default=1500.0)
+    parser.add_argument("--support-rolling-friction", type=float, default=None)
+    parser.add_argument("--support-spinning-friction", type=float, default=None)
     args = parser.parse_args()
+    for name in ("position_ramp_s", "support_rolling_friction", "support_spinning_friction"):
+        value = getattr(args, name)
+        if value is not None and not (np.isfinite(value) and value >= 0):
+            parser.error(f"--{name.replace('_', '-')}: must be finite and >= 0, got {value}")
+    if not (np.isfinite(args.current_limit_mA) and args.current_limit_mA > 0):
+        parser.error(f"--current-limit-mA: must be finite and > 0, got {args.current_limit_mA}")
+    experiment = Experiment(
+        actuation=args.actuation,
+        position_ramp_s=args.position_ramp_s,
+        current_limit_mA=args.current_limit_mA,
+        support_rolling_friction=args.support_rolling_friction,
+        support_spinning_friction=args.support_spinning_friction,
+    )
     known = {s.name for s in CANONICAL_SHAPES}
     unknown = [s for s in args.shapes if s not in known]
     if unknown:
         parser.error(f"--shapes: unknown {unknown}; known: {sorted(known)}")
     results = []
     for name in args.shapes:
-        result = run_shape(name, args.hand, args.campaign_attempts)
+        result = run_shape(name, args.hand, args.campaign_attempts, experiment)
         print_shape(result)
         results.append(result)
     if args.json is not None:
