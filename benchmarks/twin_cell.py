@@ -83,6 +83,14 @@ def closed_on_cup(period_s: float, variant: str = "", campaign: str = "paper"):
     elif variant.startswith("solver-"):
         iterations = int(variant.split("-")[1])
         p.setPhysicsEngineParameter(numSolverIterations=iterations, physicsClientId=world.client)
+    elif variant.startswith("breaking-"):  # Bullet's contact breaking threshold, m
+        threshold = float(variant.split("-")[1])
+        p.setPhysicsEngineParameter(
+            contactBreakingThreshold=threshold, physicsClientId=world.client
+        )
+    elif variant.startswith("residual-"):  # the solver stops once its residual is below
+        residual = float(variant.split("-")[1])
+        p.setPhysicsEngineParameter(solverResidualThreshold=residual, physicsClientId=world.client)
     hand_plant = TwinHandPlant(hand)
     plant = TwinArmPlant(world, hand_plant)
     q_grasp = motion.approach.q[-1]
@@ -123,12 +131,15 @@ def cycle_cost(
     for _ in range(round(2.0 / period_s)):  # let the hand close on the cup (2 s simulated)
         one_cycle()
     times = []
+    cpu_times = []  # the thread's own CPU: what preemption and the hypervisor do not inflate
     profiler = cProfile.Profile() if profile else None
     if profiler:
         profiler.enable()
     for _ in range(cycles):
         t = time.perf_counter()
+        c = time.thread_time()
         one_cycle()
+        cpu_times.append(time.thread_time() - c)
         times.append(time.perf_counter() - t)
     if profiler:
         profiler.disable()
@@ -141,6 +152,8 @@ def cycle_cost(
         "variant": variant or "as built",
         **_percentiles_ms(times),
         "share_within_period": round(float(np.mean(np.asarray(times) < period_s)), 4),
+        "cpu": _percentiles_ms(cpu_times),
+        "cpu_share_within_period": round(float(np.mean(np.asarray(cpu_times) < period_s)), 4),
         "hand_object_contacts": contacts,
         "closure_index_pct": round(world.hand.closure_index(q), 1),
     }
@@ -260,6 +273,13 @@ def main() -> int:
     )
     parser.add_argument("--profile", action="store_true")
     parser.add_argument(
+        "--variants",
+        nargs="*",
+        default=None,
+        help="with --profile: world variants to time ('' as built, arm-no-collision, "
+        "solver-N, breaking-M (contact breaking threshold, m), residual-R)",
+    )
+    parser.add_argument(
         "--solver-iterations",
         type=int,
         default=None,
@@ -293,7 +313,7 @@ def main() -> int:
     if args.profile:
         result = cycle_cost(0.002, args.cycles // 2, profile=True, campaign=args.campaign)
         print(result.pop("profile"))
-        for variant in ("", "arm-no-collision", "solver-20", "solver-10"):
+        for variant in args.variants or ("", "arm-no-collision", "solver-20", "solver-10"):
             print(json.dumps(cycle_cost(0.002, args.cycles // 2, variant, campaign=args.campaign)))
     if args.pick:
         print(

@@ -111,9 +111,8 @@ def main() -> int:
     t0 = time.perf_counter()
     thread = threading.Thread(
         target=lambda: result.setdefault(
-            "refused", sleep_loop(
-                period_s, n, args.realtime_priority, lateness_s, args.spin_ms * 1e-3
-            )
+            "refused",
+            sleep_loop(period_s, n, args.realtime_priority, lateness_s, args.spin_ms * 1e-3),
         ),
         name="wakeup",
     )
