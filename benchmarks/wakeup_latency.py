@@ -71,6 +71,30 @@ def sleep_loop(
     return refused
 
 
+def spin_gaps(duration_s: float, priority: int, burst_s: float = 0.5) -> tuple[np.ndarray, str]:
+    """Poll the clock for ``duration_s`` (in bursts of ``burst_s`` with 50 ms pauses, under the
+    kernel's real-time throttling of 950 ms per second) and return every gap between two
+    readings longer than 0.1 ms (s): time the thread was running and yet did not run."""
+    refused = ""
+    if priority:
+        took, why = use_realtime_priority(priority)
+        refused = "" if took else why
+    clock = time.perf_counter
+    gaps = []
+    spun = 0.0
+    while spun < duration_s:
+        start = last = clock()
+        end = start + min(burst_s, duration_s - spun)
+        while last < end:
+            now = clock()
+            if now - last > 1e-4:
+                gaps.append(now - last)
+            last = now
+        spun += last - start
+        time.sleep(0.05)
+    return np.asarray(gaps), refused
+
+
 def perfect_share(lateness_s: np.ndarray, period_s: float) -> tuple[float, int]:
     """PERFECT share and misses of a zero-cost remote whose answers take ``lateness_s``."""
     window = QualityWindow()
@@ -86,6 +110,34 @@ def perfect_share(lateness_s: np.ndarray, period_s: float) -> tuple[float, int]:
     return max(perfect, 0) / counted, misses
 
 
+def gaps_main(args: argparse.Namespace) -> int:
+    """The running thread's gaps: what no wake-up or priority can avoid."""
+    before = cpu_times()
+    load_before = os.getloadavg()
+    result: dict = {}
+    thread = threading.Thread(
+        target=lambda: result.update(
+            zip(("gaps", "refused"), spin_gaps(args.gaps_s, args.realtime_priority), strict=True)
+        )
+    )
+    thread.start()
+    thread.join()
+    after = cpu_times()
+    gaps_ms = result["gaps"] * 1e3
+    figures = {
+        "spun_s": args.gaps_s,
+        "realtime_priority": args.realtime_priority,
+        "scheduler_refused": result["refused"],
+        "gaps_over_ms": {str(b): int(np.count_nonzero(gaps_ms > b)) for b in LATE_BOUNDS_MS},
+        "gap_max_ms": round(float(gaps_ms.max()), 3) if gaps_ms.size else 0.0,
+        "gap_time_share": round(float(result["gaps"].sum()) / args.gaps_s, 5),
+        "steal_s_per_cpu": {cpu: round(float(after[cpu][7] - before[cpu][7]), 3) for cpu in after},
+        "load_average_before": [round(x, 2) for x in load_before],
+    }
+    print(json.dumps(figures) if args.json else "\n".join(f"{k}: {v}" for k, v in figures.items()))
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration-s", type=float, default=60.0)
@@ -99,9 +151,17 @@ def main() -> int:
         default=0.0,
         help="poll the clock instead of sleeping for the last SPIN ms of each period",
     )
+    parser.add_argument(
+        "--gaps-s",
+        type=float,
+        default=0.0,
+        help="instead: poll the clock for this long and count the gaps in a running thread",
+    )
     parser.add_argument("--json", action="store_true", help="print the figures as one JSON line")
     args = parser.parse_args()
 
+    if args.gaps_s:
+        return gaps_main(args)
     period_s = args.period_ms * 1e-3
     n = int(args.duration_s / period_s)
     lateness_s = np.zeros(n)
