@@ -16,7 +16,8 @@ Experiments of issue 13 (docs/twin.md), none of them the model's default:
 firmware's position loop (``softhand_hw.emulator.plant.PositionLoop``, through the twin cell's
 ``TwinHandPlant``) drives the tendon to the hand's full closure along a ramp of
 ``--position-ramp-s`` (default: the closing profile's length) under the board's current limit,
-so the tendon keeps pulling while fingers are blocked; ``torque`` is the trial's closing
+so the tendon keeps pulling while fingers are blocked (the loop's gains without its damping
+term, which chatters on the twin: see ``PositionActuation``); ``torque`` is the trial's closing
 profile. ``--support-rolling-friction`` / ``--support-spinning-friction`` set the support's
 PyBullet rolling/spinning friction (Bullet combines them with the object's lateral friction:
 the support-object value is the given one times the object's friction), a property of the
