@@ -15,10 +15,8 @@ from __future__ import annotations
 
 import contextlib
 import gc
-import os
 import socket
 import struct
-import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -44,6 +42,7 @@ from arm_driver.impedance import (
     impedance_violation,
 )
 from arm_driver.kinematics import ChainKinematics
+from arm_driver.realtime import switch_interval_at_most, use_realtime_priority
 from arm_driver.safety import (
     STEP_TOLERANCE_RAD,
     Brake,
@@ -183,15 +182,6 @@ def _member(enum: type, value: int):
         return enum(value)
     except ValueError:
         return value
-
-
-def use_realtime_priority(priority: int) -> tuple[bool, str]:
-    """Put the calling thread under SCHED_FIFO at ``priority``: (took, why not)."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (AttributeError, OSError) as exc:
-        return False, str(exc)
-    return True, ""
 
 
 class Motion:
@@ -824,10 +814,11 @@ class Arm:
             raise ArmRuntimeError(f"the FRI loop failed: {self._loop_error!r}")
 
     def _run(self) -> None:
+        with switch_interval_at_most(self.settings.switch_interval_s):
+            self._run_scheduled()
+
+    def _run_scheduled(self) -> None:
         was_enabled = gc.isenabled()
-        switch = sys.getswitchinterval()
-        if self.settings.switch_interval_s is not None:
-            sys.setswitchinterval(min(switch, self.settings.switch_interval_s))
         if self.settings.realtime_priority is not None:
             self.realtime_active, self.realtime_error = use_realtime_priority(
                 self.settings.realtime_priority
@@ -845,7 +836,6 @@ class Arm:
         finally:
             if self.settings.disable_gc and was_enabled:
                 gc.enable()
-            sys.setswitchinterval(switch)
 
     def _loop(self) -> None:
         sock = self._sock

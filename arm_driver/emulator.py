@@ -17,7 +17,6 @@ import contextlib
 import select
 import socket
 import struct
-import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -31,6 +30,7 @@ from arm_driver.kinematics import ChainKinematics
 from arm_driver.krl import KrlRunner, Wait, fricontrol
 from arm_driver.plant import ArmPlant, SpringDamperPlant
 from arm_driver.quality import QualityThresholds, QualityWindow
+from arm_driver.realtime import switch_interval_at_most, use_realtime_priority
 from arm_driver.safety import STEP_TOLERANCE_RAD, JointLimits
 from arm_driver.states import (
     STRATEGY_CONTROL,
@@ -337,18 +337,11 @@ class ControllerEmulator:
     def run(self, duration_s: float | None = None) -> None:
         """Run cycles until ``stop()`` (or for ``duration_s``); blocking."""
         if self.settings.realtime_priority is not None:
-            from arm_driver.client import use_realtime_priority
-
             self.realtime_active, self.realtime_error = use_realtime_priority(
                 self.settings.realtime_priority
             )
-        switch = sys.getswitchinterval()
-        if self.settings.switch_interval_s is not None:
-            sys.setswitchinterval(min(switch, self.settings.switch_interval_s))
-        try:
+        with switch_interval_at_most(self.settings.switch_interval_s):
             self._cycles(duration_s)
-        finally:
-            sys.setswitchinterval(switch)
 
     def _cycles(self, duration_s: float | None) -> None:
         period = self.settings.period_s

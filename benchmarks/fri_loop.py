@@ -23,12 +23,13 @@ import time
 
 import numpy as np
 
-from arm_driver.client import Arm, ClientSettings, use_realtime_priority
+from arm_driver.client import Arm, ClientSettings
 from arm_driver.errors import (
     CommandModeRefusedError,
     ConnectionTimeoutError,
     MotionAbortedError,
 )
+from arm_driver.realtime import use_realtime_priority
 from arm_driver.safety import synchronized_move
 from arm_driver.states import InterfaceState, KrlStrategy
 

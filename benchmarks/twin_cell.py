@@ -177,7 +177,8 @@ def scripted_pick(
     motion = cell_rig.plan_cup_pick(0.002, cell_file)
     arm = cell_rig.open_arm(link_timeout_s=0.5 if lenient else 0.1)
     if realtime_priority is not None:
-        from arm_driver.client import Arm, ClientSettings, use_realtime_priority
+        from arm_driver.client import Arm, ClientSettings
+        from arm_driver.realtime import use_realtime_priority
 
         # this thread shares the interpreter with the loop: preempted while holding it, it
         # would stall the real-time loop (priority inversion), so it runs real-time too
@@ -295,7 +296,7 @@ def main() -> int:
         print(json.dumps({"loadavg": f.read().split()[:3]}))
     if args.cycles:
         if args.realtime_priority is not None:  # the cycle cost without preemption by others
-            from arm_driver.client import use_realtime_priority
+            from arm_driver.realtime import use_realtime_priority
 
             print(
                 json.dumps(

@@ -25,8 +25,8 @@ import time
 
 import numpy as np
 
-from arm_driver.client import use_realtime_priority
 from arm_driver.quality import QualityThresholds, QualityWindow
+from arm_driver.realtime import use_realtime_priority
 from arm_driver.states import Quality
 
 LATE_BOUNDS_MS = (0.25, 0.5, 1.0, 2.0, 5.0)
@@ -105,9 +105,9 @@ def perfect_share(lateness_s: np.ndarray, period_s: float) -> tuple[float, int]:
         misses += not answered
         window.record(answered, max(float(late), 0.0))
         perfect += window.quality(period_s, thresholds) == Quality.PERFECT
-    # the window's first 100 packets count empty slots as misses: leave them out
-    counted = max(len(lateness_s) - window.size, 1)
-    return max(perfect, 0) / counted, misses
+    # until the window has filled (its first 99 packets) empty slots count as misses
+    counted = max(len(lateness_s) - (window.size - 1), 1)
+    return perfect / counted, misses
 
 
 def gaps_main(args: argparse.Namespace) -> int:

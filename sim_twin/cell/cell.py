@@ -16,10 +16,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
-from arm_driver.client import use_realtime_priority
 from arm_driver.config import ArmConfig, load_arm
 from arm_driver.emulator import ControllerEmulator, EmulatorSettings
 from arm_driver.quality import QualityThresholds
+from arm_driver.realtime import use_realtime_priority
 from descriptions.cell import CellConfig
 from sim_twin.cell.arm_plant import TwinArmPlant, WrenchEstimateSettings
 from sim_twin.cell.hand_plant import TwinHandPlant

@@ -141,7 +141,7 @@ def arm_emulator(
     if realtime_priority is not None:
         # this thread shares the GIL with the controller thread: keep it from being preempted
         # while holding it (priority inversion)
-        from arm_driver.client import use_realtime_priority
+        from arm_driver.realtime import use_realtime_priority
 
         use_realtime_priority(max(1, realtime_priority - 1))
     gc.freeze()

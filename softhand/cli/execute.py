@@ -365,7 +365,7 @@ def _use_realtime_priority(priority: int, log) -> None:
     """This thread (and the threads it starts) under SCHED_FIFO at the FRI loop's priority:
     they share the interpreter with the loop, and one preempted while holding it (by a twin
     cell's physics, say) would stall the loop."""
-    from arm_driver.client import use_realtime_priority
+    from arm_driver.realtime import use_realtime_priority
 
     took, why = use_realtime_priority(priority)
     if not took:

@@ -289,7 +289,7 @@ def twin_cell(
     if realtime_priority is not None:
         # this (main) thread shares the GIL with the cell's threads: keep it from being
         # preempted while holding it
-        from arm_driver.client import use_realtime_priority
+        from arm_driver.realtime import use_realtime_priority
 
         use_realtime_priority(max(1, realtime_priority - 1))
     try:
