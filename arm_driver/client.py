@@ -279,6 +279,8 @@ class Arm:
         self._impedance = JointImpedance.krl_default(n)
         self._impedance_dirty = True
         self._fallback = FallbackReason.NONE
+        # the controller left command mode on its own since the last entry (not friStop)
+        self._command_mode_lost = False
         self._fallback_detail = ""
         self._last_state = InterfaceState.OFF
         self._miss_ring = [0, 0, 0, 0]  # missCounter of the last four packets
@@ -710,6 +712,8 @@ class Arm:
     def _submit(self, motion: Motion) -> Motion:
         st = self.state()
         if st.interface != InterfaceState.CMD:
+            if self._command_mode_lost:  # between two motions: the link's fault, not the caller's
+                raise CommandModeLostError(self._fallback.name, st.quality.name)
             raise ArmInputError(f"motion needs command mode; controller is in {st.interface.name}")
         busy = self._pending or self._motion
         if busy is not None and not busy.done:
@@ -913,10 +917,12 @@ class Arm:
             if quality < self._worst_quality:
                 self._worst_quality = Quality(quality)
             if state == InterfaceState.CMD:
+                self._command_mode_lost = False
                 self._command_cycle(d, quality)
             else:
                 if self._last_state == InterfaceState.CMD:
                     self._infer_fallback(quality)
+                    self._command_mode_lost = self._fallback != FallbackReason.REMOTE_STOP
                 self._monitor_cycle(state, quality)
             self._last_state = state
             cmd.jnt_pos[:] = self._target

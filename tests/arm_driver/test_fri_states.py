@@ -19,6 +19,8 @@ from arm_driver.client import Arm, ClientSettings
 from arm_driver.config import load_arm
 from arm_driver.emulator import ControllerEmulator
 from arm_driver.errors import (
+    ArmInputError,
+    CommandModeLostError,
     CommandModeRefusedError,
     ConnectionTimeoutError,
     LinkLostError,
@@ -293,6 +295,23 @@ def test_after_a_fallback_the_client_calls_friStop_before_friStart(make_rig) -> 
         "friStop", "status 10", "strategy 10", "friStart(1.0)", "friStart returned", "status 20"
     ]  # fmt: skip
     assert rig.arm.state().interface is InterfaceState.CMD
+
+
+def test_a_motion_after_a_fallback_between_motions_names_the_lost_command_mode(make_rig) -> None:
+    rig = make_rig()
+    rig.command_mode()
+    emu = rig.emulator
+    with emu._lock:  # the link fails while the arm rests between two motions
+        emu._fall_back(FallbackReason.QUALITY)
+    wait_for(lambda: rig.arm.state().interface is InterfaceState.MON)
+    target = rig.arm.state().measured_position_rad + 0.01
+    # a runtime failure of the link (exit 1 in the CLI), not bad input from the caller
+    with pytest.raises(CommandModeLostError, match="left command mode"):
+        rig.arm.move_to(target)
+    rig.arm.start_command_mode()
+    rig.arm.stop_command_mode()  # the caller's own friStop: a motion now is its mistake
+    with pytest.raises(ArmInputError, match="motion needs command mode"):
+        rig.arm.move_to(target)
 
 
 def test_close_ends_the_krl_program_and_can_leave_it_running(make_rig) -> None:
