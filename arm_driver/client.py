@@ -15,10 +15,8 @@ from __future__ import annotations
 
 import contextlib
 import gc
-import os
 import socket
 import struct
-import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -44,6 +42,7 @@ from arm_driver.impedance import (
     impedance_violation,
 )
 from arm_driver.kinematics import ChainKinematics
+from arm_driver.realtime import switch_interval_at_most, use_realtime_priority
 from arm_driver.safety import (
     STEP_TOLERANCE_RAD,
     Brake,
@@ -185,15 +184,6 @@ def _member(enum: type, value: int):
         return value
 
 
-def use_realtime_priority(priority: int) -> tuple[bool, str]:
-    """Put the calling thread under SCHED_FIFO at ``priority``: (took, why not)."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (AttributeError, OSError) as exc:
-        return False, str(exc)
-    return True, ""
-
-
 class Motion:
     """A motion handed to the loop; ``wait()`` returns when it finished or raises why not."""
 
@@ -289,6 +279,8 @@ class Arm:
         self._impedance = JointImpedance.krl_default(n)
         self._impedance_dirty = True
         self._fallback = FallbackReason.NONE
+        # the controller left command mode on its own since the last entry (not friStop)
+        self._command_mode_lost = False
         self._fallback_detail = ""
         self._last_state = InterfaceState.OFF
         self._miss_ring = [0, 0, 0, 0]  # missCounter of the last four packets
@@ -720,6 +712,8 @@ class Arm:
     def _submit(self, motion: Motion) -> Motion:
         st = self.state()
         if st.interface != InterfaceState.CMD:
+            if self._command_mode_lost:  # between two motions: the link's fault, not the caller's
+                raise CommandModeLostError(self._fallback.name, st.quality.name)
             raise ArmInputError(f"motion needs command mode; controller is in {st.interface.name}")
         busy = self._pending or self._motion
         if busy is not None and not busy.done:
@@ -824,10 +818,11 @@ class Arm:
             raise ArmRuntimeError(f"the FRI loop failed: {self._loop_error!r}")
 
     def _run(self) -> None:
+        with switch_interval_at_most(self.settings.switch_interval_s):
+            self._run_scheduled()
+
+    def _run_scheduled(self) -> None:
         was_enabled = gc.isenabled()
-        switch = sys.getswitchinterval()
-        if self.settings.switch_interval_s is not None:
-            sys.setswitchinterval(min(switch, self.settings.switch_interval_s))
         if self.settings.realtime_priority is not None:
             self.realtime_active, self.realtime_error = use_realtime_priority(
                 self.settings.realtime_priority
@@ -845,7 +840,6 @@ class Arm:
         finally:
             if self.settings.disable_gc and was_enabled:
                 gc.enable()
-            sys.setswitchinterval(switch)
 
     def _loop(self) -> None:
         sock = self._sock
@@ -923,10 +917,12 @@ class Arm:
             if quality < self._worst_quality:
                 self._worst_quality = Quality(quality)
             if state == InterfaceState.CMD:
+                self._command_mode_lost = False
                 self._command_cycle(d, quality)
             else:
                 if self._last_state == InterfaceState.CMD:
                     self._infer_fallback(quality)
+                    self._command_mode_lost = self._fallback != FallbackReason.REMOTE_STOP
                 self._monitor_cycle(state, quality)
             self._last_state = state
             cmd.jnt_pos[:] = self._target
