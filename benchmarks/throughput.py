@@ -209,6 +209,12 @@ VARIANTS["accepted_residual_1e-4_breaking_5mm_hull_cap_32"] = Variant(
     },
     early_stop=ACCEPTED_EARLY_STOP,
 )
+VARIANTS["accepted_residual_1e-4_step_2.5ms"] = Variant(
+    "accepted, solver residual threshold 1e-4 and a 2.5 ms step (blocked by the twin cell's FRI"
+    " period)",
+    timing=CAMPAIGN_TIMING | {"solver_residual_threshold": 1e-4, "time_step_s": 0.0025},
+    early_stop=ACCEPTED_EARLY_STOP,
+)
 VARIANTS["accepted_creation_order_again"] = Variant(
     "the campaign files' settings again, run beside the fourth round's variants (same load)",
     timing=CAMPAIGN_TIMING,
