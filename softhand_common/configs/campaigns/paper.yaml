@@ -32,9 +32,9 @@ trial:
   # verdicts at 2.49x less CPU per attempt (objects without the collision margin; 399 and
   # 2.84x on the hand before; benchmarks/throughput.py). The solver's residual threshold of
   # 1e-4 (fourth round) lets it stop before its 50 iterations: the same 398 of 400 verdicts,
-  # 3.0x less CPU than the reference on the same attempts. A 2.5 ms step gave 2.87x, and the
-  # twin cell's 2 ms FRI period needs a whole number of steps. These fields are in the
-  # campaign identity.
+  # 2.86x less CPU than the reference on 100 attempts in turn (2.46x without it). A 2.5 ms
+  # step gave 2.87x without it, and the twin cell's 2 ms FRI period needs a whole number of
+  # steps. These fields are in the campaign identity.
   time_step_s: 0.002
   solver_iterations: 50
   solver_residual_threshold: 1.0e-4   # PyBullet's default 1e-7 almost never stops it early
