@@ -70,10 +70,10 @@ def _pose(T: np.ndarray) -> tuple[list[float], list[float]]:
 class CellWorld:
     """Builds and owns the world; the plants read and drive it, one physics step at a time.
 
-    ``physics`` is the grasp trial's timing (its step and solver iterations; the phases are
-    not used), so that a grasp closes and holds here as it did in the campaign that chose it.
-    Its solver residual and contact breaking thresholds are not taken: the cell keeps
-    PyBullet's defaults (docs/twin_cell.md).
+    ``physics`` is the grasp trial's timing (its step, the solver's iterations and residual
+    threshold, the contact breaking threshold and the object's hull vertex cap; the phases
+    are not used), so that a grasp closes and holds here as it did in the campaign that chose
+    it.
     """
 
     def __init__(
@@ -93,8 +93,13 @@ class CellWorld:
         self.physics = physics or TrialTiming()
         self.time_step_s = self.physics.time_step_s
         self.solver_iterations = self.physics.solver_iterations
-        self.client = new_world(self.time_step_s, solver_iterations=self.solver_iterations)
-        self._objects = ObjectBodyFactory(obj)
+        self.client = new_world(
+            self.time_step_s,
+            solver_iterations=self.solver_iterations,
+            solver_residual_threshold=self.physics.solver_residual_threshold,
+            contact_breaking_threshold_m=self.physics.contact_breaking_threshold_m,
+        )
+        self._objects = ObjectBodyFactory(obj, self.physics.hull_vertex_cap)
         try:
             self._build()
         except BaseException:
