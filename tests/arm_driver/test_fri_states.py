@@ -248,8 +248,10 @@ def ramp_then(extra: float):
 def test_bad_commands_fall_back_to_monitor_and_stop_the_arm(raw, command, reason) -> None:
     remote, emu = raw
     if reason is FallbackReason.POSITION_LIMIT:
-        emu._commanded[1] = UPPER[1] - 1e-4  # start right at the limit (test-only placement)
-        emu.plant.reset(emu._commanded)
+        with emu._lock:  # between two cycles: the trace starts at the placement
+            emu._commanded[1] = UPPER[1] - 1e-4  # start right at the limit (test-only placement)
+            emu.plant.reset(emu._commanded)
+            emu.trace.count = 0  # the placement is not a step the controller commanded
     remote.command = command
     _enter(remote, emu)
     wait_for(lambda: emu.transitions[-1].new is InterfaceState.MON)
