@@ -68,6 +68,17 @@ class Finger(StrictModel):
     # one per rolling joint, proximal first
     phalanges: Annotated[list[Segment], Field(min_length=1)]
 
+    @field_validator("abduction_axis")
+    @classmethod
+    def _unit_axis(cls, axis: list[float]) -> list[float]:
+        """A direction, stored as a unit vector: a file may round it (0.4138, 0, -0.9104), and
+        Bullet warns on stdout about a URDF axis that is not unit length, which breaks the JSON
+        lines of ``softhand twin-cell --json``."""
+        norm = float(np.linalg.norm(axis))
+        if norm < 1e-6:
+            raise ValueError(f"abduction_axis {axis} has no direction")
+        return [float(c) / norm for c in axis]
+
     @property
     def joint_names(self) -> list[str]:
         return [f"{self.name}_abd"] + [f"{self.name}_j{i + 1}" for i in range(len(self.phalanges))]

@@ -130,7 +130,9 @@ def _joint(
     head = (
         f'<joint name={quoteattr(name)} type="{"revolute" if limits else "continuous"}">'
         f"<parent link={quoteattr(parent)}/><child link={quoteattr(child)}/>"
-        f'<origin xyz="{_f(xyz)}" rpy="{_f(rpy)}"/><axis xyz="{_f(axis)}"/>'
+        f'<origin xyz="{_f(xyz)}" rpy="{_f(rpy)}"/>'
+        # every digit of a unit axis: at 9 Bullet's inverse dynamics finds it off unit length
+        f'<axis xyz="{" ".join(repr(float(c)) for c in axis)}"/>'
     )
     if limits:
         lower, upper = limits

@@ -34,8 +34,9 @@ def test_mount_stack_gives_the_palm_offset_of_the_pisa_description():
     _, cell = lab()
     T = cell.hand_mount.T_flange_P()
     # coupler 23 mm + clamp 10 mm + hand base 4 mm + Pisa palm link 53.5 mm along flange z,
-    # then the palm frame P 50 mm further in that palm link (and 6.7 / -9.8 mm across)
-    np.testing.assert_allclose(T[:3, 3], [0.002 + 0.0102, 0.00695 - 0.0098, 0.1405], atol=1e-12)
+    # then the palm frame P 53 mm further in that palm link (and 6.7 / -9.8 mm across): the
+    # centre of the palm's inner surface, which runs from Pisa z 2 to 104 mm
+    np.testing.assert_allclose(T[:3, 3], [0.002 + 0.0102, 0.00695 - 0.0098, 0.1435], atol=1e-12)
     # palm +y (towards the middle finger) along flange z, palm normal +z along flange x
     np.testing.assert_allclose(T[:3, 1], [0, 0, 1], atol=1e-12)
     np.testing.assert_allclose(T[:3, 2], [1, 0, 0], atol=1e-12)
@@ -48,10 +49,10 @@ def test_straight_arm_puts_the_palm_where_the_offsets_say():
     # 0.11 + 0.2005 + 0.2 + 0.2 + 0.2 + 0.19 + 0.078 m straight up
     np.testing.assert_allclose(flange[:3, 3], [0, 0, 1.1785], atol=1e-12)
     palm = kin.fk(np.zeros(7), "palm")
-    np.testing.assert_allclose(palm[:3, 3], [0.0122, -0.00285, 1.1785 + 0.1405], atol=1e-12)
+    np.testing.assert_allclose(palm[:3, 3], [0.0122, -0.00285, 1.1785 + 0.1435], atol=1e-12)
     # turning A1 by +90 deg swings the palm offset about z
     palm = kin.fk(np.array([np.pi / 2, 0, 0, 0, 0, 0, 0]), "palm")
-    np.testing.assert_allclose(palm[:3, 3], [0.00285, 0.0122, 1.319], atol=1e-12)
+    np.testing.assert_allclose(palm[:3, 3], [0.00285, 0.0122, 1.322], atol=1e-12)
 
 
 def test_with_hand_has_mount_links_and_palm():

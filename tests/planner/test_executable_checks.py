@@ -55,9 +55,9 @@ def test_the_detour_around_the_edge_is_the_shorter_of_the_ways_round(scene):
 def test_fingers_up_at_the_cups_foot_puts_the_wrist_under_the_table(scene):
     cell, kin, checker = scene
     T_B_P = cell.T_B_O("cup") @ _side_grasp_fingers_up(0.02)
-    # independent look: the wrist centre is the palm minus 0.2185 m along the fingers (the
-    # flange axis: 0.1405 m mount + 0.078 m to the wrist), so 0.2 m under the table top
-    assert kin.wrist_centre(T_B_P)[2] == pytest.approx(0.02 - 0.2185, abs=1e-3)
+    # independent look: the wrist centre is the palm minus 0.2215 m along the fingers (the
+    # flange axis: 0.1435 m mount + 0.078 m to the wrist), so 0.2 m under the table top
+    assert kin.wrist_centre(T_B_P)[2] == pytest.approx(0.02 - 0.2215, abs=1e-3)
     reason = wrist_problem(kin, checker, cell, T_B_P)
     assert reason is not None and reason.startswith("wrist under the table")
     # the grasp check gives that reason, not an IK failure

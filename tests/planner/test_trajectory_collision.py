@@ -80,15 +80,17 @@ def test_grasp_motion_passes_both_checks(scene):
 def test_a_transfer_through_the_object_takes_the_detour_above_the_pre_grasp(scene):
     arm, cell, kin, checker = scene
     # start with the palm low in front of the cup (the robot's side), fingers along +y; the grasp
-    # from above, turned by -45 degrees: the direct joint motion sweeps the hand through the cup.
+    # from above, turned by -40 degrees: the direct joint motion sweeps the hand through the cup.
     # (The start this test had, palm at (0.7, 0.1, 0.08), put the clamp 10 mm into the cup's
-    # handle, which the envelope omits; its pre-grasp had the forearm in the coupler.)
+    # handle, which the envelope omits; its pre-grasp had the forearm in the coupler. The next,
+    # (0.5, 0.1, 0.08) and -45 degrees, has every detour graze the cup at the 5 mm clearance
+    # since the palm frame moved 3 mm along the fingers, issue 13.)
     start_pose = np.eye(4)
     start_pose[:3, :3] = np.diag([-1.0, 1.0, -1.0])
-    start_pose[:3, 3] = [0.5, 0.1, 0.08]
+    start_pose[:3, 3] = [0.5, 0.1, 0.09]
     q_start = kin.solve(start_pose, np.array(cell.home_q_rad)).q
     checker.check_segment(Segment("transfer", q_start[None, :], CYCLE))  # the start is clear
-    c, s = np.cos(np.radians(-45.0)), np.sin(np.radians(-45.0))
+    c, s = np.cos(np.radians(-40.0)), np.sin(np.radians(-40.0))
     turn = np.eye(4)
     turn[:2, :2] = [[c, -s], [s, c]]
     T_grasp = cell.T_B_O("cup") @ turn @ np.linalg.inv(cell.T_B_O("cup")) @ _top_grasp(cell, 0.105)

@@ -98,7 +98,13 @@ def start_cell(args: list[str], tmp: Path) -> CellProcess:
     if not line:
         proc.wait(5.0)
         raise RuntimeError(f"twin cell exited {proc.returncode}: {stderr_path.read_text()[-2000:]}")
-    return CellProcess(proc, json.loads(line), stderr_path)
+    try:
+        addresses = json.loads(line)
+    except json.JSONDecodeError:
+        proc.kill()  # a cell left running would load the machine for every later test
+        proc.wait(5.0)
+        raise RuntimeError(f"twin cell's first line is not JSON: {line[:200]!r}") from None
+    return CellProcess(proc, addresses, stderr_path)
 
 
 @dataclass

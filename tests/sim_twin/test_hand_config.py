@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
 from sim_twin.hand_config import hand_config_path, load_hand
+from sim_twin.hand_model import hand_urdf
 from softhand.cli import main
 from softhand_common import ConfigError
 
@@ -50,12 +53,23 @@ def _break(data: dict, how: str) -> tuple[dict, str]:
     if how == "not_numeric":
         data["palm"]["mass_kg"] = "heavy"
         return data, "palm.mass_kg"
+    if how == "zero_axis":
+        data["fingers"][0]["abduction_axis"] = [0.0, 0.0, 0.0]
+        return data, "fingers[0].abduction_axis"
     raise AssertionError(how)
 
 
 @pytest.mark.parametrize(
     "how",
-    ["missing", "misspelt", "ratio_count", "negative_stiffness", "limits_swapped", "not_numeric"],
+    [
+        "missing",
+        "misspelt",
+        "ratio_count",
+        "negative_stiffness",
+        "limits_swapped",
+        "not_numeric",
+        "zero_axis",
+    ],
 )
 def test_bad_hand_file_fails_at_load_naming_file_and_field(tmp_path, hand_data, how, capsys):
     data, field = _break(hand_data, how)
@@ -79,3 +93,16 @@ def test_unreadable_and_non_yaml_files_are_clear_errors(tmp_path):
     bad.write_text("palm: [1, 2\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_hand(bad)
+
+
+def test_a_rounded_abduction_axis_reaches_bullet_as_a_unit_vector(tmp_path, hand_data):
+    """A file may round an axis; the URDF must carry a unit one, or Bullet's inverse dynamics
+    prints a warning on stdout (which the twin cell's JSON lines share)."""
+    hand_data["fingers"][0]["abduction_axis"] = [0.4138, 0.0, -0.9104]  # norm 1.00003
+    hand = load_hand(write(tmp_path, hand_data))
+    axis = np.array(hand.fingers[0].abduction_axis)
+    assert np.linalg.norm(axis) == pytest.approx(1.0, abs=1e-15)
+    np.testing.assert_allclose(axis, [0.4138, 0.0, -0.9104], atol=1e-4)
+    urdf = hand_urdf(hand)
+    written = re.search(r'name="thumb_abd".*?<axis xyz="([^"]+)"', urdf).group(1)
+    assert np.linalg.norm([float(c) for c in written.split()]) == pytest.approx(1.0, abs=1e-15)

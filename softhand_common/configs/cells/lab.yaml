@@ -33,8 +33,8 @@ objects:
 # clamp box 66 x 72.5 x 25.6 mm 10 mm above the coupler top, hand base box 66 x 66 x 62 mm 4 mm
 # above the clamp, the Pisa palm link 53.5 mm above the hand base (2 mm, 6.95 mm off-centre for a
 # right hand). The palm frame P of configs/hand/softhand.yaml sits in that palm link at
-# (0.0102, -0.0098, 0.050) with x_P, y_P, z_P along its y, z, x; so in the hand base frame P is at
-# (0.002 + 0.0102, 0.00695 - 0.0098, 0.0535 + 0.050) and turned by rpy (pi/2, 0, pi/2): +y of P
+# (0.0102, -0.0098, 0.053) with x_P, y_P, z_P along its y, z, x; so in the hand base frame P is at
+# (0.002 + 0.0102, 0.00695 - 0.0098, 0.0535 + 0.053) and turned by rpy (pi/2, 0, pi/2): +y of P
 # (towards the middle finger) along the flange z axis, the palm normal +z of P along flange x.
 hand: softhand         # hand config (configs/hand/) whose URDF hangs at the palm; null: a box
 hand_mount:
@@ -42,7 +42,7 @@ hand_mount:
   clamp: {size_m: [0.066, 0.0725, 0.0256], offset_z_m: 0.010, center_z_m: 0.0}
   hand_base: {size_m: [0.066, 0.066, 0.062], offset_z_m: 0.004, center_z_m: 0.031}
   palm:
-    xyz_m: [0.0122, -0.00285, 0.1035]
+    xyz_m: [0.0122, -0.00285, 0.1065]
     rpy_rad: [1.5707963267948966, 0.0, 1.5707963267948966]
   hand_envelope:       # used when hand is null: a box around the open hand, in P
     size_m: [0.092, 0.20, 0.040]

@@ -11,15 +11,16 @@
 # Palm frame P: origin at the centre of the palm's inner surface, +z out of the palm, +y from the
 # wrist towards the middle finger, x = y cross z (so the thumb is on +x). The Pisa model's frame
 # has fingers along its z and lateral along its y: here x = Pisa y + 0.0098 (fingers centred on
-# the palm), y = Pisa z - 0.050 (palm centre), z = Pisa x - 0.0102: the finger bases 13.5 mm
+# the palm), y = Pisa z - 0.053 (palm centre), z = Pisa x - 0.0102: the finger bases 13.5 mm
 # under the palm surface, so that the thumb's knuckle (9 mm above them in the Pisa model) stays
 # inside the paper's 5 mm standoff when the palm faces a flat surface.
 name: pisa-iit-softhand-right
 
 palm:
-  # [PISA] palm mesh bounding box about 36.5 x 91.1 x 84.8 mm; the inner surface is z = 0.
-  box_size_m: [0.080, 0.0848, 0.0365]
-  box_center_m: [0.0, -0.002, -0.01825]
+  # [PISA] palmar face runs from Pisa z 2 mm to the finger bases at 104 mm (102 mm); the inner
+  # surface is z = 0. (Before issue 13's fourth pass: 84.8 mm, 10 mm short of the middle finger.)
+  box_size_m: [0.080, 0.102, 0.0365]
+  box_center_m: [0.0, 0.0, -0.01825]
   # [QB] lists the palm at 0.450 kg, which with its finger masses makes 0.62 kg; the published
   # whole hand is about 0.48 kg, so the palm takes what the fingers leave: 0.48 - 0.1554 - 0.007.
   mass_kg: 0.3176
@@ -36,16 +37,16 @@ rolling_joint:
 # with [PISA]'s ratios (index -0.2, ring 0.2, little 0.4) the fingers close together.
 fingers:
   - name: thumb
-    base_xyz_m: [0.0394, 0.0053, -0.0045]   # [PISA] (0.0057, 0.0296, 0.0553), remapped
-    base_rpy_rad: [0.0, 0.0, -1.2]          # pointing out of the palm's side, 20 deg towards y
-    abduction_axis: [0.0, 0.0, 1.0]         # swings the thumb towards the fingers
+    base_xyz_m: [0.0394, 0.0023, -0.0050]   # [PISA] (0.0057, 0.0296, 0.0553), remapped
+    base_rpy_rad: [0.0, -1.1442, -1.1868]   # [PISA] thumb frame (flexion axis twisted) in P
+    abduction_axis: [0.4138, 0.0, -0.9104]  # [PISA] (0.375, -0.927, 0) in P: in the palm plane
     abduction_limits: {lower_rad: 0.0, upper_rad: 1.571}   # [PISA] thumb knuckle 0..1.571
     knuckle: {length_m: 0.020, radius_m: 0.0090, mass_kg: 0.0100}   # [QB] thumb knuckle 10 g
     phalanges:                              # [PISA] thumb phalanges short: 9 mm + 13 mm
       - {length_m: 0.009, radius_m: 0.0085, mass_kg: 0.0063}        # [QB] short 6.3 g
       - {length_m: 0.017, radius_m: 0.0085, mass_kg: 0.0090}        # [QB] distal 9 g, reach 25.5 mm
   - name: index
-    base_xyz_m: [0.0293, 0.0437, -0.0135]   # [PISA] (-0.0033, 0.0195, 0.0937)
+    base_xyz_m: [0.0293, 0.0407, -0.0135]   # [PISA] (-0.0033, 0.0195, 0.0937)
     base_rpy_rad: [0.0, 0.0, -0.0871]       # [PISA] pitch 85 deg: splayed 5 deg to the thumb side
     abduction_axis: [0.0, 0.0, -1.0]
     abduction_limits: {lower_rad: -0.524, upper_rad: 0.524}  # [PISA] +/-0.524
@@ -55,7 +56,7 @@ fingers:
       - {length_m: 0.009, radius_m: 0.0085, mass_kg: 0.0063}        # short: 9 + 13 mm; 6.3 g
       - {length_m: 0.017, radius_m: 0.0085, mass_kg: 0.0090}        # distal, reach 25.5 mm; 9 g
   - name: middle
-    base_xyz_m: [0.0098, 0.0507, -0.0135]   # [PISA] (-0.0033, 0, 0.1007)
+    base_xyz_m: [0.0098, 0.0477, -0.0135]   # [PISA] (-0.0033, 0, 0.1007)
     base_rpy_rad: [0.0, 0.0, 0.0]
     abduction_axis: [0.0, 0.0, -1.0]
     abduction_limits: {lower_rad: -0.524, upper_rad: 0.524}
@@ -65,7 +66,7 @@ fingers:
       - {length_m: 0.009, radius_m: 0.0085, mass_kg: 0.0063}
       - {length_m: 0.017, radius_m: 0.0085, mass_kg: 0.0090}
   - name: ring
-    base_xyz_m: [-0.0097, 0.0437, -0.0135]  # [PISA] (-0.0033, -0.0195, 0.0937)
+    base_xyz_m: [-0.0097, 0.0407, -0.0135]  # [PISA] (-0.0033, -0.0195, 0.0937)
     base_rpy_rad: [0.0, 0.0, 0.0520]        # [PISA] pitch 87 deg: splayed 3 deg to the little side
     abduction_axis: [0.0, 0.0, -1.0]
     abduction_limits: {lower_rad: -0.524, upper_rad: 0.524}
@@ -75,7 +76,7 @@ fingers:
       - {length_m: 0.009, radius_m: 0.0085, mass_kg: 0.0063}
       - {length_m: 0.017, radius_m: 0.0085, mass_kg: 0.0090}
   - name: little
-    base_xyz_m: [-0.0292, 0.0337, -0.0135]  # [PISA] (-0.0033, -0.039, 0.0837)
+    base_xyz_m: [-0.0292, 0.0307, -0.0135]  # [PISA] (-0.0033, -0.039, 0.0837)
     base_rpy_rad: [0.0, 0.0, 0.0871]        # [PISA] pitch 85 deg: splayed 5 deg outwards
     abduction_axis: [0.0, 0.0, -1.0]
     abduction_limits: {lower_rad: -0.524, upper_rad: 0.524}
