@@ -275,25 +275,65 @@ def load_trial_object(name: str, threshold: float | None) -> Any:
     return load_object(name, settings=DecompositionSettings(threshold=threshold))
 
 
-_WORKER_RUNNERS: dict[tuple[str, str], Any] = {}
+def load_run_hand(hand_file: Path | None) -> Any:
+    """The hand a run uses: the default one, or the file given with ``--hand``."""
+    from sim_twin.hand_config import load_hand
+
+    return load_hand(hand_file or "softhand")
 
 
-def _runner(variant_name: str, object_name: str) -> Any:
-    key = (variant_name, object_name)
+def hand_record(hand_file: Path | None) -> dict[str, str | None]:
+    """Which hand a set is made with: stored data describes that hand only."""
+    from sim_twin.hand_config import hand_config_path
+    from softhand_common.loading import file_sha256
+
+    path = hand_config_path(hand_file or "softhand")
+    return {
+        "name": load_run_hand(hand_file).name,
+        "sha256": file_sha256(path),
+        "file": None if hand_file is None else str(hand_file),
+    }
+
+
+def _hand_text(record: dict) -> str:
+    return f"{record['name']} {record['sha256'][:12]}" + (
+        f" ({record['file']})" if record.get("file") else ""
+    )
+
+
+def hand_mismatch(recorded: dict | None, current: dict, what: str) -> str | None:
+    """One line when ``what`` was made with another hand than ``current`` (or says nothing)."""
+    if recorded is None:
+        return f"{what} records no hand (made before hands were); running {_hand_text(current)}"
+    if recorded["sha256"] != current["sha256"]:
+        return (
+            f"{what} was made with hand {_hand_text(recorded)}, not the hand run now,"
+            f" {_hand_text(current)} (see --hand)"
+        )
+    return None
+
+
+_WORKER_RUNNERS: dict[tuple[str, str, Path | None], Any] = {}
+
+
+def _runner(variant_name: str, object_name: str, hand_file: Path | None) -> Any:
+    key = (variant_name, object_name, hand_file)
     if key not in _WORKER_RUNNERS:
         import sim_twin  # noqa: F401  (quiet PyBullet import)
-        from sim_twin.hand_config import load_hand
         from sim_twin.trial import TrialRunner
 
         variant = VARIANTS[variant_name]
         obj = load_trial_object(object_name, variant.decomposition_threshold)
-        _WORKER_RUNNERS[key] = TrialRunner(load_hand(), obj, trial_settings(variant))
+        hand = load_run_hand(hand_file)
+        _WORKER_RUNNERS[key] = TrialRunner(hand, obj, trial_settings(variant))
     return _WORKER_RUNNERS[key]
 
 
-def run_chunk(variant_name: str, object_name: str, items: list[dict]) -> list[dict]:
+def run_chunk(
+    variant_name: str, object_name: str, items: list[dict], hand_file: Path | None = None
+) -> list[dict]:
     """Worker side: run the attempts of one chunk and time each in CPU seconds."""
-    runner = _runner(variant_name, object_name)
+    runner = _runner(variant_name, object_name, hand_file)
     rows = []
     phase_ends: list[tuple[int, str]] = []  # (steps at the end, how it ended), per phase
     run_phase = type(runner)._run_phase
@@ -338,6 +378,7 @@ def run_items(
     workers: int,
     chunk: int = 5,
     on_chunk: Any = None,
+    hand_file: Path | None = None,
 ) -> tuple[list[dict], float]:
     """All attempts on ``workers`` spawned processes, the presets' chunks taken in turn.
 
@@ -355,7 +396,9 @@ def run_items(
     t0 = time.perf_counter()
     rows: list[dict] = []
     with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(run_chunk, variant_name, name, part) for name, part in jobs]
+        futures = [
+            pool.submit(run_chunk, variant_name, name, part, hand_file) for name, part in jobs
+        ]
         for future in as_completed(futures):
             rows.extend(future.result())
             if on_chunk is not None:
@@ -373,7 +416,9 @@ def zip_longest_all(lists: list[list]) -> list[list]:
     return [[x[i] for x in lists if i < len(x)] for i in range(longest)]
 
 
-def feasible_items(per_object: int) -> tuple[dict[str, list[dict]], dict[str, dict]]:
+def feasible_items(
+    per_object: int, hand_file: Path | None = None
+) -> tuple[dict[str, list[dict]], dict[str, dict]]:
     """First ``per_object`` feasible first-stage poses of each preset, in the campaign's order.
 
     Feasibility is the trial's own start test (penetration deeper than its tolerance), made
@@ -383,12 +428,11 @@ def feasible_items(per_object: int) -> tuple[dict[str, list[dict]], dict[str, di
     from planner.campaign_config import load_campaign
     from planner.campaign_setup import collision_sha256
     from planner.poses import campaign_points, point_poses
-    from sim_twin.hand_config import load_hand
     from sim_twin.trial import PENETRATION_TOLERANCE_M, TrialRunner
     from sim_twin.world import close_world
 
     campaign = load_campaign("paper")
-    hand = load_hand()
+    hand = load_run_hand(hand_file)
     items: dict[str, list[dict]] = {}
     meta: dict[str, dict] = {}
     for name in PRESETS:
@@ -447,11 +491,12 @@ def build_reference(args: argparse.Namespace) -> int:
         items = json.loads(args.poses.read_text(encoding="utf-8"))
         meta = {}
     else:
-        items, meta = feasible_items(args.per_object)
+        items, meta = feasible_items(args.per_object, args.hand)
     if not meta:
         meta = object_meta(list(items))
     poses = {(name, it["point"], it["roll"]): it["T_O_P"] for name, v in items.items() for it in v}
     commit = _commit()
+    hand = hand_record(args.hand)
     args.reference.parent.mkdir(parents=True, exist_ok=True)
 
     def write(rows: list[dict], wall_s: float, complete: bool = False) -> None:
@@ -462,6 +507,7 @@ def build_reference(args: argparse.Namespace) -> int:
             "complete": complete,
             "made_with": {
                 "commit": commit,
+                "hand": hand,
                 "versions": engine_versions(),
                 "trial_settings": trial_settings(VARIANTS["reference"]).model_dump(mode="json"),
                 "campaign": "paper",
@@ -477,7 +523,7 @@ def build_reference(args: argparse.Namespace) -> int:
         tmp.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
         tmp.replace(args.reference)
 
-    rows, wall_s = run_items("reference", items, args.workers, on_chunk=write)
+    rows, wall_s = run_items("reference", items, args.workers, on_chunk=write, hand_file=args.hand)
     write(rows, wall_s, complete=True)
     print(f"wrote {args.reference}: {len(rows)} attempts in {wall_s:.0f} s wall")
     summarise("reference", rows, rows)
@@ -605,6 +651,7 @@ def compare(args: argparse.Namespace) -> int:
     ref_rows: list[dict] | None = None
     items: dict[str, list[dict]] = {}
     commit = _commit()
+    hand = hand_record(args.hand)
     if args.reference.exists():
         data = json.loads(args.reference.read_text(encoding="utf-8"))
         ref_rows = data["attempts"]
@@ -613,11 +660,14 @@ def compare(args: argparse.Namespace) -> int:
                 {"point": row["point"], "roll": row["roll"], "T_O_P": row["T_O_P"]}
             )
         print(f"reference: {len(ref_rows)} attempts, made at {data['made_with']['commit']}")
+        warning = hand_mismatch(data["made_with"].get("hand"), hand, "the reference")
+        if warning:
+            print(f"WARNING: {warning}")
     if args.poses is not None and args.poses.exists():  # the reference's poses, cached
         items = json.loads(args.poses.read_text(encoding="utf-8"))
     elif not items:  # the same poses, chosen again; compare later with `report`
         print(f"no {args.reference.name} yet: choosing the same poses again")
-        items, _ = feasible_items(args.per_object)
+        items, _ = feasible_items(args.per_object, args.hand)
         if args.poses is not None:
             args.poses.write_text(json.dumps(items), encoding="utf-8")
     if args.objects:
@@ -659,6 +709,7 @@ def compare(args: argparse.Namespace) -> int:
                 "variant": name,
                 "about": VARIANTS[name].about,
                 "commit": commit,
+                "hand": hand,
                 "workers": args.workers,
                 "wall_s": wall_s,
                 "load_average": os.getloadavg(),
@@ -668,7 +719,7 @@ def compare(args: argparse.Namespace) -> int:
             tmp.write_text(json.dumps(saved, indent=1) + "\n", encoding="utf-8")
             tmp.replace(out)
 
-        rows, wall_s = run_items(name, todo, args.workers, on_chunk=save)
+        rows, wall_s = run_items(name, todo, args.workers, on_chunk=save, hand_file=args.hand)
         save(rows, wall_s)
         print(f"{name}: {len(rows)} attempts in {wall_s:.0f} s wall on {args.workers} workers")
         if ref_rows is not None:
@@ -680,9 +731,15 @@ def report(args: argparse.Namespace) -> int:
     """Every saved variant against the reference, and the agreement table (Markdown)."""
     data = json.loads(args.reference.read_text(encoding="utf-8"))
     ref_rows = data["attempts"]
+    ref_hand = data["made_with"].get("hand")
+    warning = hand_mismatch(ref_hand, hand_record(args.hand), "the reference")
+    if warning:
+        print(f"WARNING: {warning}")
     table = []
     for path in sorted(args.reference.parent.glob("variant_*.json")):
         saved = json.loads(path.read_text(encoding="utf-8"))
+        if ref_hand is not None and (saved.get("hand") or {}).get("sha256") != ref_hand["sha256"]:
+            print(f"WARNING: {hand_mismatch(saved.get('hand'), ref_hand, path.name)}")
         result = summarise(saved["variant"], ref_rows, saved["rows"])
         table.append((saved, result))
     print(
@@ -706,11 +763,10 @@ def setup_share(args: argparse.Namespace) -> int:
     """CPU seconds of building and closing a world: what reusing one could save at most."""
     data = json.loads(args.reference.read_text(encoding="utf-8"))
     import sim_twin  # noqa: F401
-    from sim_twin.hand_config import load_hand
     from sim_twin.trial import TrialRunner
     from sim_twin.world import close_world
 
-    hand = load_hand()
+    hand = load_run_hand(args.hand)
     print("world set-up per attempt (build_scene + close), CPU s, median of 20:")
     for name in PRESETS:
         rows = [r for r in data["attempts"] if r["object"] == name][:20]
@@ -743,7 +799,6 @@ def profile(args: argparse.Namespace) -> int:
 
     import sim_twin  # noqa: F401
     import sim_twin.trial as trial_module
-    from sim_twin.hand_config import load_hand
     from sim_twin.trial import TrialRunner
 
     data = json.loads(args.reference.read_text(encoding="utf-8"))
@@ -770,7 +825,7 @@ def profile(args: argparse.Namespace) -> int:
     TrialRunner._deepest_penetration = timed("start test", originals["_deepest_penetration"])
     TrialRunner._run_phase = timed("phase", originals["_run_phase"])
     trial_module.close_world = timed("world close", trial_module.close_world)
-    hand = load_hand()
+    hand = load_run_hand(args.hand)
     total = 0.0
     n = 0
     profiler = cProfile.Profile()
@@ -816,7 +871,6 @@ def paired(args: argparse.Namespace) -> int:
     up to 25 % for the same settings. Prints CPU s per attempt and per physics step.
     """
     import sim_twin  # noqa: F401
-    from sim_twin.hand_config import load_hand
     from sim_twin.trial import TrialRunner
 
     data = json.loads(args.reference.read_text(encoding="utf-8"))
@@ -824,7 +878,7 @@ def paired(args: argparse.Namespace) -> int:
         if name not in VARIANTS:
             print(f"unknown variant {name!r} (see compare --list)", file=sys.stderr)
             return 2
-    hand = load_hand()
+    hand = load_run_hand(args.hand)
     cpu = dict.fromkeys(args.variants, 0.0)
     steps = dict.fromkeys(args.variants, 0)
     n = 0
@@ -867,13 +921,12 @@ def order_check(args: argparse.Namespace) -> int:
     """Whether a runner's reused connection changes any result: each attempt in a runner of
     its own, then all in one runner forwards and backwards; prints the mismatches."""
     import sim_twin  # noqa: F401
-    from sim_twin.hand_config import load_hand
     from sim_twin.trial import TrialRunner
 
     data = json.loads(args.reference.read_text(encoding="utf-8"))
     variant = VARIANTS[args.variant]
     settings = trial_settings(variant)
-    hand = load_hand()
+    hand = load_run_hand(args.hand)
     checked = mismatched = 0
     for name in args.objects or PRESETS:
         rows = [r for r in data["attempts"] if r["object"] == name][: args.limit]
@@ -920,6 +973,12 @@ def identical(args: argparse.Namespace) -> int:
     saved_path = args.reference.parent / f"variant_{args.variant}.json"
     saved = json.loads(saved_path.read_text(encoding="utf-8"))
     ref = json.loads(args.reference.read_text(encoding="utf-8"))
+    hand = hand_record(args.hand)
+    if saved.get("hand") is not None and saved["hand"]["sha256"] != hand["sha256"]:
+        print(f"refused: {hand_mismatch(saved['hand'], hand, saved_path.name)}", file=sys.stderr)
+        return 2
+    if saved.get("hand") is None:
+        print(f"WARNING: {hand_mismatch(None, hand, saved_path.name)}")
     poses = {_row_key(r): r["T_O_P"] for r in ref["attempts"]}
     items: dict[str, list[dict]] = {}
     for row in saved["rows"]:
@@ -929,7 +988,7 @@ def identical(args: argparse.Namespace) -> int:
     if args.limit:
         items = {k: v[: args.limit] for k, v in items.items()}
     print(f"load average now {os.getloadavg()[0]:.1f}", flush=True)
-    rows, wall_s = run_items(args.variant, items, args.workers)
+    rows, wall_s = run_items(args.variant, items, args.workers, hand_file=args.hand)
     old = {_row_key(r): r for r in saved["rows"]}
     differing = 0
     for row in sorted(rows, key=_row_key):
@@ -959,7 +1018,6 @@ def trace(args: argparse.Namespace) -> int:
     no setting makes. Prints figures; it asserts nothing.
     """
     import sim_twin  # noqa: F401
-    from sim_twin.hand_config import load_hand
     from sim_twin.trial import TrialRunner, link_contact_forces, net_force
     from sim_twin.world import contact_points
 
@@ -973,7 +1031,7 @@ def trace(args: argparse.Namespace) -> int:
         f"reference row: {row['verdict']} CI {row['ci_pct']:.2f} NF {row['nf_N']:.2f} N,"
         f" {row['sim_s']:.3f} s"
     )
-    hand = load_hand()
+    hand = load_run_hand(args.hand)
     obj = load_trial_object(args.object, None)
     for name in args.variants:
         for shift_um in sorted({0.0, *args.shift_um}):
@@ -1067,7 +1125,16 @@ def main() -> int:
     idn.add_argument("--workers", type=int, default=2)
     mrg = sub.add_parser("merge", help="add reference files made in parallel to the reference")
     mrg.add_argument("parts", nargs="+", type=Path)
+    for command in sub.choices.values():
+        command.add_argument(
+            "--hand", type=Path, default=None, help="hand config YAML (default: the default hand)"
+        )
     args = parser.parse_args()
+    try:
+        hand_record(args.hand)
+    except ValueError as exc:  # the config loader's errors name the file and the field
+        print(f"--hand: {exc}", file=sys.stderr)
+        return 2
     if args.command == "reference":
         return build_reference(args)
     if args.command == "compare":
