@@ -4,7 +4,11 @@ The reference set is the paper campaign's first-stage poses of the four presets,
 campaign's order, infeasible starts skipped, until ``--per-object`` feasible attempts per preset
 (100 by default: 400 in all). It is run once with the trial settings of ``paper.yaml`` as they
 were when the set was made, and stored (``benchmarks/data/throughput_reference.json``, keys in
-docs/campaigns.md). Each lever is a named variant of the trial run on the same poses:
+docs/campaigns.md). A set describes the hand it was made with (its name and file SHA-256 are in
+the file since issue 13's default hand); the sets of older hands are kept in subfolders of
+``benchmarks/data/`` and are run with ``--reference FOLDER/throughput_reference.json`` and, for
+the one before the fourth pass, ``--hand benchmarks/data/hands/before_fourth_pass.yaml``. Each
+lever is a named variant of the trial run on the same poses:
 
     .venv/bin/python benchmarks/throughput.py reference            # build the stored set (once)
     .venv/bin/python benchmarks/throughput.py compare step_2ms     # one lever against it
@@ -1089,7 +1093,7 @@ def main() -> int:
         "--poses", type=Path, default=None, help="without a stored reference: cache the poses here"
     )
     cmp_.add_argument(
-        "--save", action="store_true", help="write benchmarks/data/variant_<variant>.json"
+        "--save", action="store_true", help="write variant_<variant>.json beside the reference file"
     )
     sub.add_parser("setup-share", help="CPU cost of building a world per attempt")
     sub.add_parser("report", help="saved variants against the reference, as a table")
