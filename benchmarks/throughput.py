@@ -305,13 +305,15 @@ def _hand_text(record: dict) -> str:
     )
 
 
-def hand_mismatch(recorded: dict | None, current: dict, what: str) -> str | None:
+def hand_mismatch(
+    recorded: dict | None, current: dict, what: str, other: str = "the hand now"
+) -> str | None:
     """One line when ``what`` was made with another hand than ``current`` (or says nothing)."""
     if recorded is None:
-        return f"{what} records no hand (made before hands were); running {_hand_text(current)}"
+        return f"{what} records no hand (made before hands were); {other}: {_hand_text(current)}"
     if recorded["sha256"] != current["sha256"]:
         return (
-            f"{what} was made with hand {_hand_text(recorded)}, not the hand run now,"
+            f"{what} was made with hand {_hand_text(recorded)}, not with {other},"
             f" {_hand_text(current)} (see --hand)"
         )
     return None
@@ -742,8 +744,11 @@ def report(args: argparse.Namespace) -> int:
     table = []
     for path in sorted(args.reference.parent.glob("variant_*.json")):
         saved = json.loads(path.read_text(encoding="utf-8"))
-        if ref_hand is not None and (saved.get("hand") or {}).get("sha256") != ref_hand["sha256"]:
-            print(f"WARNING: {hand_mismatch(saved.get('hand'), ref_hand, path.name)}")
+        other = ref_hand and hand_mismatch(
+            saved.get("hand"), ref_hand, path.name, "the reference's"
+        )
+        if other:
+            print(f"WARNING: {other}")
         result = summarise(saved["variant"], ref_rows, saved["rows"])
         table.append((saved, result))
     print(
