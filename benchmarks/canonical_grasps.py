@@ -3,7 +3,8 @@
 Run: .venv/bin/python benchmarks/canonical_grasps.py [--shapes ball65 ball100 bottle box]
      [--campaign-attempts 400] [--hand softhand] [--json out.json]
      [--actuation torque|position [--position-ramp-s S] [--current-limit-mA I]]
-     [--support-rolling-friction R] [--support-spinning-friction S]
+     [--support-rolling-friction R] [--support-spinning-friction S] [--first-contact]
+     .venv/bin/python benchmarks/canonical_grasps.py --report out.json[.gz]
 
 Generates the four canonical shapes (planner.canonical) as mesh files in a temporary folder,
 runs the grasp trial at every power-grasp pose of each and then the paper campaign's first
@@ -28,13 +29,27 @@ The --json file holds one object per shape: ``name``, ``mass_kg``, ``power`` (a 
 points), ``cpu_s``), ``power_stable``, ``power_attempts``, ``campaign_stable``,
 ``campaign_feasible``, ``campaign_attempts`` and ``cpu_s`` (CPU seconds for the shape). With
 ``--actuation position`` each power row also has ``eta_end_Nm`` and ``eta_max_Nm`` (the synergy
-torque at the end and its peak, N m).
+torque at the end and its peak, N m). Every shape also has ``campaign`` (one row per
+first-stage attempt, in the campaign's order: ``attempt``, ``point`` (pool index), ``roll``
+(index of the roll at that point), ``verdict``, ``reason``, ``closure_index_pct``,
+``contacts``, ``palm_normal`` (palm +z in the object frame, unit; +z up) and ``palm_origin_m``).
+With ``--first-contact`` every power row has ``first_contact``: null if no hand link other than
+the palm ever pushed on the object, else ``time_s`` (the first record, every 10 ms, with a
+finger contact of positive normal force) and ``links`` (per touching finger link: ``link``,
+``point_mm`` and ``push`` (the unit direction the link pushes the object, the contact normal)
+in the palm frame P, ``normal_force_N``, ``elevation_deg`` (the push's angle out of the palm
+plane, positive into the palm) and ``mu_needed`` (tan of the angle between the push and the
+palm's inward normal: the friction a hold between that contact and the palm would need; null
+when the push does not point into the palm)). ``--report F`` prints the summary of such a file
+(plain or gzipped) without simulating.
 """
 
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
+import math
 import tempfile
 import time
 from dataclasses import dataclass
@@ -53,8 +68,9 @@ from sim_twin.cell.hand_plant import TwinHandPlant
 from sim_twin.hand import SoftHandTwin
 from sim_twin.hand_config import HandConfig, load_hand
 from sim_twin.outcome import Verdict
-from sim_twin.trial import TrialObjectLike, TrialRunner
+from sim_twin.trial import TrialFrame, TrialObjectLike, TrialRunner
 from sim_twin.trial_settings import TrialSettings
+from sim_twin.world import contact_points
 from softhand_hw.emulator.plant import MotorCommand, PositionLoop
 from softhand_hw.protocol import ControlMode
 
@@ -129,6 +145,9 @@ class ExperimentRunner(TrialRunner):
         super().__init__(hand, obj, settings)
         self.experiment = experiment
         self.actuation: PositionActuation | None = None
+        # Set by run_first_contact: the palm pose of the attempt and its first finger contact.
+        self._first_T_O_P: np.ndarray | None = None
+        self.first_contact: dict[str, Any] | None = None
 
     def _add_support(self, client: int) -> int:
         body = super()._add_support(client)
@@ -151,12 +170,73 @@ class ExperimentRunner(TrialRunner):
             )
         return client, twin, obj, support
 
+    def _frame(
+        self, client: int, twin: SoftHandTwin, obj: int, t: float, support_present: bool
+    ) -> TrialFrame:
+        frame = super()._frame(client, twin, obj, t, support_present)
+        if self._first_T_O_P is not None and self.first_contact is None:
+            self.first_contact = first_finger_contact(client, twin, obj, t, self._first_T_O_P)
+        return frame
+
+    def run_first_contact(self, T_O_P: np.ndarray) -> tuple[Any, dict[str, Any] | None]:
+        """``run`` that also finds the first finger contact (records every 10 ms, reads only)."""
+        self._first_T_O_P = np.asarray(T_O_P, dtype=float)
+        self.first_contact = None
+        try:
+            out = self.run(T_O_P, record=lambda _frame: None, record_every_s=0.01)
+        finally:
+            self._first_T_O_P = None
+        return out, self.first_contact
+
+
+def first_finger_contact(
+    client: int, twin: SoftHandTwin, obj: int, t_s: float, T_O_P: np.ndarray
+) -> dict[str, Any] | None:
+    """The finger links pushing on the object now, in the palm frame; None if none.
+
+    The world frame is the object frame at the start and the palm is fixed, so ``T_O_P`` maps
+    world directions into P. The push of a link is its contact normal (Bullet's normal on the
+    object points to the hand, so the push is its opposite), force-weighted over its points.
+    """
+    R = T_O_P[:3, :3]
+    by_link: dict[str, list[Any]] = {}
+    for c in contact_points(client, twin.body, obj):
+        if c.link_a == -1 or c.normal_force_N <= 0.0:
+            continue  # the palm itself, or a point inside the margin without force
+        by_link.setdefault(twin.link_names.get(c.link_a, str(c.link_a)), []).append(c)
+    if not by_link:
+        return None
+    links = []
+    for link, points in sorted(by_link.items()):
+        force_N = sum(c.normal_force_N for c in points)
+        push = -sum(c.normal_force_N * np.array(c.normal_on_b) for c in points) / force_N
+        push_P = R.T @ (push / np.linalg.norm(push))
+        at_P = R.T @ (
+            sum(c.normal_force_N * np.array(c.position_on_b_m) for c in points) / force_N
+            - T_O_P[:3, 3]
+        )
+        inward = -float(push_P[2])  # the palm's normal is P +z, out of the palm
+        elevation_deg = math.degrees(math.asin(max(-1.0, min(1.0, inward))))
+        tangential = float(np.hypot(push_P[0], push_P[1]))
+        links.append(
+            {
+                "link": link,
+                "point_mm": [round(1000.0 * float(v), 1) for v in at_P],
+                "push": [round(float(v), 3) for v in push_P],
+                "normal_force_N": round(force_N, 3),
+                "elevation_deg": round(elevation_deg, 1),
+                "mu_needed": round(tangential / inward, 3) if inward > 1e-9 else None,
+            }
+        )
+    return {"time_s": round(t_s, 3), "links": links}
+
 
 def run_shape(
     shape_name: str,
     hand_name: str,
     campaign_attempts: int,
     experiment: Experiment | None = None,
+    first_contact: bool = False,
 ) -> dict[str, Any]:
     """Power poses then the campaign's first stage on one generated shape."""
     experiment = experiment or Experiment()
@@ -170,7 +250,11 @@ def run_shape(
         with ExperimentRunner(hand, obj, paper.trial_settings, experiment) as runner:
             for pose in power_poses(shape):
                 t0 = time.process_time()
-                out = runner.run(pose.T_O_P)
+                first = None
+                if first_contact:
+                    out, first = runner.run_first_contact(pose.T_O_P)
+                else:
+                    out = runner.run(pose.T_O_P)
                 row: dict[str, Any] = {
                     "label": pose.label,
                     "verdict": out.verdict.value,
@@ -179,18 +263,34 @@ def run_shape(
                     "contacts": contacts_per_finger([c.link for c in out.contacts]),
                     "cpu_s": time.process_time() - t0,
                 }
+                if first_contact:
+                    row["first_contact"] = first
                 if runner.actuation is not None:
                     row["eta_end_Nm"] = runner.actuation.eta_Nm
                     row["eta_max_Nm"] = runner.actuation.eta_max_Nm
                 rows.append(row)
             stable = feasible = tried = 0
+            campaign = []
             if campaign_attempts > 0:
                 points = campaign_points(obj.mesh, paper)
                 for index in points.stage1:
-                    for pose in point_poses(points, index, paper):
+                    for roll, pose in enumerate(point_poses(points, index, paper)):
                         if tried >= campaign_attempts:
                             break
                         out = runner.run(pose)
+                        campaign.append(
+                            {
+                                "attempt": tried,
+                                "point": int(index),
+                                "roll": roll,
+                                "verdict": out.verdict.value,
+                                "reason": out.reason,
+                                "closure_index_pct": out.closure_index_pct,
+                                "contacts": contacts_per_finger([c.link for c in out.contacts]),
+                                "palm_normal": [round(float(v), 4) for v in pose[:3, 2]],
+                                "palm_origin_m": [round(float(v), 5) for v in pose[:3, 3]],
+                            }
+                        )
                         tried += 1
                         feasible += out.verdict is not Verdict.INFEASIBLE
                         stable += out.verdict is Verdict.STABLE
@@ -203,8 +303,26 @@ def run_shape(
         "campaign_stable": stable,
         "campaign_feasible": feasible,
         "campaign_attempts": tried,
+        "campaign": campaign,
         "cpu_s": time.process_time() - start,
     }
+
+
+FINGER_KEYS = ("thumb", "index", "middle", "ring", "little", "palm")
+
+
+def pose_kind(palm_normal: list[float]) -> str:
+    """Where the palm is, from its normal's elevation: facing up (under), down (on top) or level."""
+    elevation_deg = math.degrees(math.asin(max(-1.0, min(1.0, palm_normal[2]))))
+    if elevation_deg > 30.0:
+        return "palm up"
+    if elevation_deg < -30.0:
+        return "palm down"
+    return "side"
+
+
+def _counts(contacts: dict[str, int]) -> str:
+    return "/".join(str(contacts[k]) for k in FINGER_KEYS)
 
 
 def print_shape(result: dict[str, Any]) -> None:
@@ -212,11 +330,12 @@ def print_shape(result: dict[str, Any]) -> None:
     print(f"\n{result['name']} ({result['mass_kg']} kg)")
     print(f"  {'pose':<18}{'verdict':<11}{'CI %':>6}  contacts T/I/M/R/L/palm  reason")
     for r in result["power"]:
-        c = r["contacts"]
-        counts = "/".join(str(c[k]) for k in ("thumb", "index", "middle", "ring", "little", "palm"))
         ci = "-" if r["closure_index_pct"] is None else f"{r['closure_index_pct']:.1f}"
         eta = f" (eta end {r['eta_end_Nm']:.3f} N m)" if "eta_end_Nm" in r else ""
-        print(f"  {r['label']:<18}{r['verdict']:<11}{ci:>6}  {counts:<24} {r['reason']}{eta}")
+        print(
+            f"  {r['label']:<18}{r['verdict']:<11}{ci:>6}  {_counts(r['contacts']):<24} "
+            f"{r['reason']}{eta}"
+        )
     n = result["power_attempts"]
     print(
         f"  power poses: {result['power_stable']}/{n} stable "
@@ -232,6 +351,76 @@ def print_shape(result: dict[str, Any]) -> None:
     print(f"  CPU {result['cpu_s']:.0f} s")
 
 
+def print_report(results: list[dict[str, Any]]) -> None:
+    """The summary of a --json file: power poses, first contacts, the campaign's stable grasps."""
+    for result in results:
+        power = result["power"]
+        cis = [r["closure_index_pct"] for r in power if r["closure_index_pct"] is not None]
+        ci = f"{min(cis):.1f}-{max(cis):.1f} %" if cis else "-"
+        ends = {k: sum(r["contacts"][k] > 0 for r in power) for k in FINGER_KEYS}
+        print(f"\n{result['name']} ({result['mass_kg']} kg), CPU {result['cpu_s']:.0f} s")
+        print(
+            f"  power poses: {result['power_stable']}/{result['power_attempts']} stable, "
+            f"closure index {ci}; poses with a contact at the end per T/I/M/R/L/palm: "
+            f"{_counts(ends)}"
+        )
+        reasons: dict[str, int] = {}
+        for r in power:
+            key = r["reason"].split(" (")[0] if r["reason"] else "stable"
+            reasons[key] = reasons.get(key, 0) + 1
+        print(f"  power-pose endings: {reasons}")
+        firsts = [(r["label"], r.get("first_contact")) for r in power if "first_contact" in r]
+        if firsts:
+            print(
+                "  first finger contact: pose, time, link, point and push in P (mm, unit), "
+                "elevation, mu needed"
+            )
+            for label, first in firsts:
+                if first is None:
+                    print(f"    {label:<16} none")
+                    continue
+                for link in first["links"]:
+                    mu = "none" if link["mu_needed"] is None else f"{link['mu_needed']:.2f}"
+                    print(
+                        f"    {label:<16} {first['time_s']:.2f} s {link['link']:<14} "
+                        f"{link['point_mm']} {link['push']} {link['elevation_deg']:+.1f} deg "
+                        f"mu {mu} "
+                        f"({link['normal_force_N']:.2f} N)"
+                    )
+        rows = result.get("campaign", [])
+        if not rows:
+            continue
+        print(
+            f"  campaign: {result['campaign_stable']} stable / {result['campaign_feasible']} "
+            f"feasible / {result['campaign_attempts']} attempts"
+        )
+        by_kind: dict[str, list[int]] = {}
+        for r in rows:
+            tally = by_kind.setdefault(pose_kind(r["palm_normal"]), [0, 0, 0])
+            tally[0] += 1
+            tally[1] += r["verdict"] != "infeasible"
+            tally[2] += r["verdict"] == "stable"
+        for kind, (n, feasible, stable) in sorted(by_kind.items()):
+            print(f"    {kind:<10} attempts {n:>3}, feasible {feasible:>3}, stable {stable:>3}")
+        print("    stable: attempt, point, roll, palm normal elevation, kind, CI %, T/I/M/R/L/palm")
+        for r in rows:
+            if r["verdict"] != "stable":
+                continue
+            nz = max(-1.0, min(1.0, r["palm_normal"][2]))
+            print(
+                f"    {r['attempt']:>4} {r['point']:>5} {r['roll']:>2} "
+                f"{math.degrees(math.asin(nz)):+6.1f} deg {pose_kind(r['palm_normal']):<10}"
+                f"{r['closure_index_pct']:5.1f}  {_counts(r['contacts'])}"
+            )
+
+
+def load_results(path: Path) -> list[dict[str, Any]]:
+    """A --json file, plain or gzipped."""
+    opener = gzip.open if path.suffix == ".gz" else open
+    with opener(path, "rt", encoding="utf-8") as stream:
+        return json.load(stream)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--shapes", nargs="+", default=[s.name for s in CANONICAL_SHAPES])
@@ -243,7 +432,21 @@ def main() -> None:
     parser.add_argument("--current-limit-mA", type=float, default=1500.0)
     parser.add_argument("--support-rolling-friction", type=float, default=None)
     parser.add_argument("--support-spinning-friction", type=float, default=None)
+    parser.add_argument(
+        "--first-contact",
+        action="store_true",
+        help="at the power poses, record the first finger contact's push in the palm frame",
+    )
+    parser.add_argument("--report", type=Path, default=None, help="summarise this --json file")
     args = parser.parse_args()
+    if args.report is not None:
+        try:
+            results = load_results(args.report)
+        except (OSError, ValueError) as error:
+            print(f"{args.report}: cannot read: {error}")
+            raise SystemExit(2) from error
+        print_report(results)
+        return
     for name in ("position_ramp_s", "support_rolling_friction", "support_spinning_friction"):
         value = getattr(args, name)
         if value is not None and not (np.isfinite(value) and value >= 0):
@@ -263,11 +466,14 @@ def main() -> None:
         parser.error(f"--shapes: unknown {unknown}; known: {sorted(known)}")
     results = []
     for name in args.shapes:
-        result = run_shape(name, args.hand, args.campaign_attempts, experiment)
+        result = run_shape(
+            name, args.hand, args.campaign_attempts, experiment, first_contact=args.first_contact
+        )
         print_shape(result)
         results.append(result)
     if args.json is not None:
         args.json.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+        print_report(results)
 
 
 if __name__ == "__main__":
