@@ -445,7 +445,11 @@ def main() -> None:
         except (OSError, ValueError) as error:
             print(f"{args.report}: cannot read: {error}")
             raise SystemExit(2) from error
-        print_report(results)
+        try:
+            print_report(results)
+        except (KeyError, TypeError, IndexError, ValueError) as error:
+            print(f"{args.report}: not a canonical_grasps --json file: missing or bad {error}")
+            raise SystemExit(2) from error
         return
     for name in ("position_ramp_s", "support_rolling_friction", "support_spinning_friction"):
         value = getattr(args, name)
