@@ -1,5 +1,3 @@
-import sys
+from softhand.cli import run
 
-from softhand.cli import main
-
-sys.exit(main())
+run()

@@ -6,10 +6,11 @@ Exit codes: 0 success, 2 bad input (one line naming the file and field), 1 runti
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 import typer
 
@@ -153,5 +154,24 @@ def main(argv: Sequence[str] | None = None, *, trial_factory: Any = None) -> int
     return code if isinstance(code, int) else 0
 
 
-if __name__ == "__main__":
+def run() -> NoReturn:
+    """Console-script entry: ``main`` in a process whose stdout holds only what it prints.
+
+    Why: C libraries (Bullet above all) print their warnings with printf onto file descriptor 1,
+    in the middle of ``--json`` output or a twin cell's JSON lines. Python's ``sys.stdout`` keeps
+    the original stdout; descriptor 1, where everything else writes, becomes stderr.
+    """
+    sys.stdout.flush()
+    python_stdout = open(  # noqa: SIM115 (the process's stdout: open until it exits)
+        os.dup(1), "w", encoding=sys.stdout.encoding, errors=sys.stdout.errors, closefd=True
+    )
+    python_stdout.reconfigure(
+        line_buffering=sys.stdout.line_buffering, write_through=sys.stdout.write_through
+    )
+    os.dup2(2, 1)
+    sys.stdout = python_stdout
     sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()
