@@ -287,14 +287,14 @@ def load_run_hand(hand_file: Path | None) -> Any:
 
 
 def hand_record(hand_file: Path | None) -> dict[str, str | None]:
-    """Which hand a set is made with: stored data describes that hand only."""
-    from sim_twin.hand_config import hand_config_path
-    from softhand_common.loading import file_sha256
+    """Which hand a set is made with (as the grasp database keys it): stored data describes
+    that hand only."""
+    from planner.campaign_setup import hand_record as db_hand_record
 
-    path = hand_config_path(hand_file or "softhand")
+    record = db_hand_record(hand_file or "softhand")
     return {
-        "name": load_run_hand(hand_file).name,
-        "sha256": file_sha256(path),
+        "name": record.name,
+        "sha256": record.sha256,
         "file": None if hand_file is None else str(hand_file),
     }
 
