@@ -189,6 +189,11 @@ class ExperimentRunner(TrialRunner):
         return out, self.first_contact
 
 
+def elevation_deg(z: float) -> float:
+    """Angle (degrees) of a unit vector out of the plane whose normal gives its ``z``."""
+    return math.degrees(math.asin(max(-1.0, min(1.0, z))))
+
+
 def first_finger_contact(
     client: int, twin: SoftHandTwin, obj: int, t_s: float, T_O_P: np.ndarray
 ) -> dict[str, Any] | None:
@@ -216,7 +221,6 @@ def first_finger_contact(
             - T_O_P[:3, 3]
         )
         inward = -float(push_P[2])  # the palm's normal is P +z, out of the palm
-        elevation_deg = math.degrees(math.asin(max(-1.0, min(1.0, inward))))
         tangential = float(np.hypot(push_P[0], push_P[1]))
         links.append(
             {
@@ -224,7 +228,7 @@ def first_finger_contact(
                 "point_mm": [round(1000.0 * float(v), 1) for v in at_P],
                 "push": [round(float(v), 3) for v in push_P],
                 "normal_force_N": round(force_N, 3),
-                "elevation_deg": round(elevation_deg, 1),
+                "elevation_deg": round(elevation_deg(inward), 1),
                 "mu_needed": round(tangential / inward, 3) if inward > 1e-9 else None,
             }
         )
@@ -313,10 +317,10 @@ FINGER_KEYS = ("thumb", "index", "middle", "ring", "little", "palm")
 
 def pose_kind(palm_normal: list[float]) -> str:
     """Where the palm is, from its normal's elevation: facing up (under), down (on top) or level."""
-    elevation_deg = math.degrees(math.asin(max(-1.0, min(1.0, palm_normal[2]))))
-    if elevation_deg > 30.0:
+    up_deg = elevation_deg(palm_normal[2])
+    if up_deg > 30.0:
         return "palm up"
-    if elevation_deg < -30.0:
+    if up_deg < -30.0:
         return "palm down"
     return "side"
 
@@ -406,10 +410,9 @@ def print_report(results: list[dict[str, Any]]) -> None:
         for r in rows:
             if r["verdict"] != "stable":
                 continue
-            nz = max(-1.0, min(1.0, r["palm_normal"][2]))
             print(
                 f"    {r['attempt']:>4} {r['point']:>5} {r['roll']:>2} "
-                f"{math.degrees(math.asin(nz)):+6.1f} deg {pose_kind(r['palm_normal']):<10}"
+                f"{elevation_deg(r['palm_normal'][2]):+6.1f} deg {pose_kind(r['palm_normal']):<10}"
                 f"{r['closure_index_pct']:5.1f}  {_counts(r['contacts'])}"
             )
 
