@@ -72,8 +72,7 @@ class Finger(StrictModel):
     @classmethod
     def _unit_axis(cls, axis: list[float]) -> list[float]:
         """A direction, stored as a unit vector: a file may round it (0.4138, 0, -0.9104), and
-        Bullet warns on stdout about a URDF axis that is not unit length, which breaks the JSON
-        lines of ``softhand twin-cell --json``."""
+        Bullet's inverse dynamics then finds the URDF axis off unit length and warns."""
         norm = float(np.linalg.norm(axis))
         if norm < 1e-6:
             raise ValueError(f"abduction_axis {axis} has no direction")
