@@ -38,6 +38,9 @@ Vec3 = Annotated[list[Position_m], Field(min_length=3, max_length=3)]  # a point
 Direction3 = Annotated[list[Real], Field(min_length=3, max_length=3)]  # any non-zero length
 Angles3_rad = Annotated[list[Angle_rad], Field(min_length=3, max_length=3)]
 PositiveVec3 = Annotated[list[Positive], Field(min_length=3, max_length=3)]
+# docs/motion.md, "Straight lines near a singularity": the lab cell's lines that pass need at
+# most ... ; a line needing more passes near a singularity and would crawl
+DEFAULT_MAX_LINE_SLOWDOWN = 3.0
 
 
 def rpy_matrix(rpy_rad: list[float] | tuple[float, float, float]) -> np.ndarray:
@@ -186,6 +189,11 @@ class MotionSettings(StrictModel):
     # detours above the pre-grasp when the direct transfer fails, tried lowest first (m)
     via_heights_m: Annotated[list[Positive], Field(min_length=1, max_length=8)] = Field(
         default_factory=lambda: [0.15]
+    )
+    # a straight line (approach, lift, a via's way down) that the joints could follow only
+    # slowed by more than this factor in all is refused: it passes near a singularity
+    max_line_slowdown: Annotated[float, Field(ge=1.0, allow_inf_nan=False)] = (
+        DEFAULT_MAX_LINE_SLOWDOWN
     )
     cartesian_speed_m_s: Speed_m_s = 0.10
     cartesian_acceleration_m_s2: Acceleration_m_s2 = 0.5

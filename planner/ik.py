@@ -144,6 +144,18 @@ class ArmKinematics:
         pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
         return pin.updateFramePlacement(self.model, self.data, fid).homogeneous
 
+    def smallest_singular_value(self, q: np.ndarray, frame: Frame = Frame.PALM) -> float:
+        """Smallest singular value of ``frame``'s 6x7 Jacobian at ``q``: 0 at a singularity.
+
+        Its rows mix units (linear velocity in m/s, angular in rad/s, per rad/s of the joints),
+        so it is a distance to a singularity to compare between configurations of this arm.
+        """
+        fid = self.frame_ids[frame]
+        pin.computeJointJacobians(self.model, self.data, np.asarray(q, dtype=float))
+        pin.updateFramePlacement(self.model, self.data, fid)
+        J = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
+        return float(np.linalg.svd(J, compute_uv=False)[-1])
+
     def joint_origins(self, q: np.ndarray) -> np.ndarray:
         """Origins of the joint frames (7, 3) in the base frame at ``q``."""
         pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))

@@ -202,6 +202,7 @@ def _line_settings(kin: ArmKinematics, cell: CellConfig) -> dict:
         "jerk_m_s3": settings.cartesian_jerk_m_s3,
         "cycle_s": settings.cycle_s,
         "limit_scale": settings.joint_limit_scale,
+        "max_slowdown": settings.max_line_slowdown,
     }
 
 

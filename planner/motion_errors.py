@@ -44,6 +44,8 @@ def failure_cause(error: MotionError, segment: str) -> str:
     obstacle = getattr(error, "obstacle", None)
     if link is not None and obstacle is not None:
         return f"collision {link}/{str(obstacle).removeprefix('hand link ')} on {segment}"
+    if hasattr(error, "slowdown") and hasattr(error, "max_slowdown"):
+        return f"slow-down limit on {segment}"  # LineSlowdownError: the line would crawl
     quantity = getattr(error, "quantity", None)
     if quantity is not None:
         return f"{quantity} limit on {segment}"

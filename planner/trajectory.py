@@ -59,6 +59,55 @@ class PathTrackingError(TrajectoryError):
         )
 
 
+class LineSlowdownError(TrajectoryError):
+    """A Cartesian line would have to be slowed by more than the cell allows: near a
+    singularity the joints race for a slow palm, and the slowed line would crawl.
+
+    Where it happens: the line's sample, how far along the line that is, the joint whose
+    velocity or acceleration needs the slow-down, the slow-down (times the planned duration,
+    cumulative over the tries) against ``max_slowdown``, and the smallest singular value of the
+    palm Jacobian there (``ArmKinematics.smallest_singular_value``).
+    """
+
+    def __init__(
+        self,
+        segment: str,
+        sample: int,
+        along_m: float,
+        length_m: float,
+        joint: str,
+        quantity: str,
+        slowdown: float,
+        max_slowdown: float,
+        singular_value: float,
+    ) -> None:
+        self.segment = segment
+        self.sample = sample
+        self.along_m = along_m
+        self.length_m = length_m
+        self.joint = joint
+        self.quantity = quantity
+        self.slowdown = slowdown
+        self.max_slowdown = max_slowdown
+        self.singular_value = singular_value
+        super().__init__(
+            f"segment {segment!r} line sample {sample} ({along_m:.4f} m of {length_m:.4f} m "
+            f"along it): joint {joint} {quantity} needs the line {slowdown:.3g} times slower, "
+            f"beyond the allowed {max_slowdown:.3g} (smallest singular value of the palm "
+            f"Jacobian there {singular_value:.3g})"
+        )
+
+    def diagnostics(self) -> dict:
+        """The refusal as plain data (for ``--json``)."""
+        return {
+            "along_line_m": self.along_m,
+            "line_length_m": self.length_m,
+            "slowdown": self.slowdown,
+            "max_slowdown": self.max_slowdown,
+            "singular_value": self.singular_value,
+        }
+
+
 @dataclass(frozen=True)
 class JointLimits:
     """Per-joint limits of the arm (arrays of 7): position, velocity, acceleration, jerk."""
@@ -230,6 +279,24 @@ def _path_profile(
     return np.clip(s, 0.0, length_m)
 
 
+def joint_demand(
+    segment: Segment, limits: JointLimits, limit_scale: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """|joint velocity| and |joint acceleration| of the samples over ``limit_scale`` times
+    their limits: rows (N-1, 7) between samples k and k + 1, and (N-2, 7) around sample k + 1.
+
+    A line whose largest velocity ratio, or square root of acceleration ratio, is r needs
+    slowing r times (uniform time scaling divides velocities by r, accelerations by r**2).
+    """
+    velocity = np.abs(segment.joint_velocities()) / (limit_scale * limits.velocity_rad_s)
+    accel = (
+        np.abs(np.diff(segment.q, n=2, axis=0))
+        / (segment.cycle_s * segment.cycle_s)
+        / (limit_scale * limits.acceleration_rad_s2)
+    )
+    return velocity, accel
+
+
 def plan_cartesian_line(
     kin: ArmKinematics,
     q_start: np.ndarray,
@@ -242,12 +309,15 @@ def plan_cartesian_line(
     limit_scale: float = 0.95,
     name: str = "line",
     frame: Frame = Frame.PALM,
+    max_slowdown: float = math.inf,
 ) -> Segment:
     """Move ``frame`` along a straight line by ``displacement_m`` (base frame), orientation held.
 
     The arc length follows a jerk-limited profile under the Cartesian speed limit; IK runs at
     every sample from the previous one. If joints would move faster than ``limit_scale`` times
     their limits, the whole line is slowed in time (up to three times) before the final check.
+    A line that would need slowing by more than ``max_slowdown`` in all (the cell's
+    ``motion.max_line_slowdown``) raises ``LineSlowdownError`` at once instead of crawling.
     """
     q_start = np.asarray(q_start, dtype=float)
     displacement = np.asarray(displacement_m, dtype=float)
@@ -257,6 +327,7 @@ def plan_cartesian_line(
     direction = displacement / length
     T0 = kin.fk(q_start, frame)
     speed, acceleration, jerk = speed_m_s, acceleration_m_s2, jerk_m_s3
+    slowdown = 1.0  # of the line planned so far against the Cartesian limits given
     for _attempt in range(4):
         s = _path_profile(length, speed, acceleration, jerk, cycle_s)
         q = np.empty((len(s), len(q_start)))
@@ -274,16 +345,52 @@ def plan_cartesian_line(
             0.0,
             {"length_m": length, "speed_m_s": speed, "acceleration_m_s2": acceleration},
         )
-        velocity = np.abs(segment.joint_velocities()) / (limit_scale * limits.velocity_rad_s)
-        accel = (
-            np.abs(np.diff(q, n=2, axis=0))
-            / (cycle_s * cycle_s)
-            / (limit_scale * limits.acceleration_rad_s2)
-        )
+        velocity, accel = joint_demand(segment, limits, limit_scale)
         ratio = max(float(velocity.max(initial=0.0)), math.sqrt(float(accel.max(initial=0.0))))
         if ratio <= 1.0:
             break
         slow = 1.05 * ratio
+        if slowdown * slow > max_slowdown:
+            raise _slowdown_error(
+                kin, segment, s, (velocity, accel), slowdown * slow, limits, frame, max_slowdown
+            )
+        slowdown *= slow
         speed, acceleration, jerk = speed / slow, acceleration / slow**2, jerk / slow**3
     check_limits(segment, limits)
     return segment
+
+
+def _slowdown_error(
+    kin: ArmKinematics,
+    segment: Segment,
+    s_m: np.ndarray,
+    ratios: tuple[np.ndarray, np.ndarray],
+    slowdown: float,
+    limits: JointLimits,
+    frame: Frame,
+    max_slowdown: float,
+) -> LineSlowdownError:
+    """The refusal of a line that needs slowing by ``slowdown``: at its worst sample.
+
+    ``ratios`` are the joint velocities and accelerations over their scaled limits, rows
+    between samples k and k + 1 and around sample k + 1; an acceleration ratio counts by its
+    square root, the slow-down it needs.
+    """
+    velocity, accel = ratios
+    if velocity.max(initial=0.0) >= math.sqrt(accel.max(initial=0.0)):
+        quantity, worst = "velocity", velocity
+    else:
+        quantity, worst = "acceleration", accel
+    row, j = np.unravel_index(int(np.argmax(worst)), worst.shape)
+    sample = int(row) + 1
+    return LineSlowdownError(
+        segment.name,
+        sample,
+        float(s_m[sample]),
+        float(s_m[-1]),
+        limits.names[int(j)],
+        quantity,
+        slowdown,
+        max_slowdown,
+        kin.smallest_singular_value(segment.q[sample], frame),
+    )
