@@ -4,13 +4,16 @@ planned from the cell's home as the executor's plan phase does (``plan_grasp_mot
 collision checker), with the cell's via heights or with those given on the command line.
 
 Per grasp it prints: planned or refused, the via height the transfer used (``direct`` when
-none), the attempts, the CPU seconds of the plan (this process: IK, ruckig, PyBullet DIRECT)
-and the failed attempts counted by cause (a refused plan's error ends with the same count).
-``--detour`` adds a start where every transfer fails, so that every via height is tried.
+none), a planned motion's segment durations, the attempts, the CPU seconds of the plan (this
+process: IK, ruckig, PyBullet DIRECT) and the failed attempts counted by cause (a refused
+plan's error ends with the same count). ``--detour`` adds a start where every transfer fails,
+so that every via height is tried; ``--max-line-slowdown inf`` plans as before the bound
+(``motion.max_line_slowdown``: lines slowed as far as their joints need).
 Nothing here is a test: CPU seconds depend on the machine and its load.
 
     .venv/bin/python benchmarks/via_heights.py --detour                            # the cell's
     .venv/bin/python benchmarks/via_heights.py --detour --via-heights-m 0.15 0.25  # two vias
+    .venv/bin/python benchmarks/via_heights.py --detour --max-line-slowdown inf    # unbounded
 """
 
 from __future__ import annotations
@@ -64,6 +67,15 @@ def with_via_heights(cell: CellConfig, heights_m: list[float]) -> CellConfig:
     return cell.model_copy(update={"motion": cell.motion.model_copy(update={key: value})})
 
 
+def with_max_line_slowdown(cell: CellConfig, factor: float) -> CellConfig:
+    """The cell with another bound on the lines' slow-down (inf: slow as far as needed, the
+    planner before ``motion.max_line_slowdown``)."""
+    if "max_line_slowdown" not in type(cell.motion).model_fields:
+        raise SystemExit("this tree has no motion.max_line_slowdown")
+    motion = cell.motion.model_copy(update={"max_line_slowdown": factor})
+    return cell.model_copy(update={"motion": motion})
+
+
 def detour_case(kin: ArmKinematics, cell: CellConfig) -> tuple[np.ndarray, np.ndarray]:
     """The palm pose of the detour grasp in B and the start configuration."""
     start = np.eye(4)
@@ -107,6 +119,7 @@ def plan_one(
         "via_height_m": motion.transfer.info.get("via_height_m"),
         "attempts": motion.pre_grasp_attempts,
         "cpu_s": time.process_time() - started,
+        "duration_s": {seg.name: seg.duration_s for seg in motion.segments},
         "error": causes(getattr(motion, "failed_attempts", ())) or None,
     }
 
@@ -115,17 +128,27 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cell", default="lab")
     parser.add_argument("--via-heights-m", type=float, nargs="+", default=None)
+    parser.add_argument(
+        "--max-line-slowdown", type=float, default=None, help="inf: the unbounded slow-down"
+    )
     parser.add_argument("--json", action="store_true", help="one JSON object per grasp")
     parser.add_argument("--detour", action="store_true", help="add the detour start (above)")
     args = parser.parse_args()
     cell = load_cell(args.cell)
     if args.via_heights_m is not None:
         cell = with_via_heights(cell, args.via_heights_m)
+    if args.max_line_slowdown is not None:
+        cell = with_max_line_slowdown(cell, args.max_line_slowdown)
     arm = load_arm(cell.arm)
     kin = ArmKinematics(arm, cell.hand_mount.T_flange_P())
     top_m = float(load_object("cup", decompose_convex=False).mesh.bounds[1, 2])
     heights = getattr(cell.motion, "via_heights_m", None) or [cell.motion.via_height_m]
-    print(f"via heights {heights} m, load average {os.getloadavg()[0]:.1f}", file=sys.stderr)
+    bound = getattr(cell.motion, "max_line_slowdown", None)
+    print(
+        f"via heights {heights} m, max line slow-down {bound}, "
+        f"load average {os.getloadavg()[0]:.1f}",
+        file=sys.stderr,
+    )
     total = 0.0
     home = np.asarray(cell.home_q_rad, dtype=float)
     cases = [
@@ -143,6 +166,9 @@ def main() -> None:
                 continue
             via = "direct" if row["via_height_m"] is None else f"via {row['via_height_m']} m"
             what = f"planned {via}" if row["planned"] else "refused"
+            if row["planned"]:
+                parts = ", ".join(f"{k} {v:.2f}" for k, v in row["duration_s"].items())
+                what += f" ({parts} s)"
             print(f"{label}: {what}, {row['attempts']} attempts, {row['cpu_s']:.1f} CPU s")
             if row["error"]:
                 print(f"    {row['error']}")

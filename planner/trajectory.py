@@ -21,6 +21,7 @@ from planner.ik import ArmKinematics, Frame
 from planner.motion_errors import MotionError
 
 LIMIT_TOLERANCE = 1e-9  # absolute slack on checks (rad, rad/s, rad/s^2): rounding only
+AT_LIMIT_RAD = 1e-4  # a joint this near a position limit counts as stopped there (IK clamps)
 
 
 class TrajectoryError(MotionError):
@@ -60,13 +61,16 @@ class PathTrackingError(TrajectoryError):
 
 
 class LineSlowdownError(TrajectoryError):
-    """A Cartesian line would have to be slowed by more than the cell allows: near a
-    singularity the joints race for a slow palm, and the slowed line would crawl.
+    """A Cartesian line would have to be slowed by more than the cell allows, and would crawl.
 
-    Where it happens: the line's sample, how far along the line that is, the joint whose
-    velocity or acceleration needs the slow-down, the slow-down (times the planned duration,
-    cumulative over the tries) against ``max_slowdown``, and the smallest singular value of the
-    palm Jacobian there (``ArmKinematics.smallest_singular_value``).
+    On the lab cell this is a joint running into its position limit mid-line: IK holds it
+    there and the others change speed at once, a kink whose acceleration falls only as fast as
+    the line is slowed (not as its square), so slowing the whole line does not converge; near
+    a singularity the joints race too. Where it happens: the line's sample, how far along the
+    line that is, the joint whose velocity or acceleration needs the slow-down, the slow-down
+    (cumulative over the tries) against ``max_slowdown``, the joints at a position limit there
+    and the smallest singular value of the palm Jacobian
+    (``ArmKinematics.smallest_singular_value``).
     """
 
     def __init__(
@@ -80,6 +84,7 @@ class LineSlowdownError(TrajectoryError):
         slowdown: float,
         max_slowdown: float,
         singular_value: float,
+        joints_at_limit: tuple[str, ...] = (),
     ) -> None:
         self.segment = segment
         self.sample = sample
@@ -90,11 +95,13 @@ class LineSlowdownError(TrajectoryError):
         self.slowdown = slowdown
         self.max_slowdown = max_slowdown
         self.singular_value = singular_value
+        self.joints_at_limit = joints_at_limit
+        stopped = ", ".join(joints_at_limit) or "none"
         super().__init__(
             f"segment {segment!r} line sample {sample} ({along_m:.4f} m of {length_m:.4f} m "
             f"along it): joint {joint} {quantity} needs the line {slowdown:.3g} times slower, "
-            f"beyond the allowed {max_slowdown:.3g} (smallest singular value of the palm "
-            f"Jacobian there {singular_value:.3g})"
+            f"beyond the allowed {max_slowdown:.3g}; joints at a position limit there: "
+            f"{stopped}; smallest singular value of the palm Jacobian {singular_value:.3g}"
         )
 
     def diagnostics(self) -> dict:
@@ -105,6 +112,7 @@ class LineSlowdownError(TrajectoryError):
             "slowdown": self.slowdown,
             "max_slowdown": self.max_slowdown,
             "singular_value": self.singular_value,
+            "joints_at_limit": list(self.joints_at_limit),
         }
 
 
@@ -383,6 +391,8 @@ def _slowdown_error(
         quantity, worst = "acceleration", accel
     row, j = np.unravel_index(int(np.argmax(worst)), worst.shape)
     sample = int(row) + 1
+    q = segment.q[sample]
+    near = (q <= limits.lower_rad + AT_LIMIT_RAD) | (q >= limits.upper_rad - AT_LIMIT_RAD)
     return LineSlowdownError(
         segment.name,
         sample,
@@ -392,5 +402,6 @@ def _slowdown_error(
         quantity,
         slowdown,
         max_slowdown,
-        kin.smallest_singular_value(segment.q[sample], frame),
+        kin.smallest_singular_value(q, frame),
+        tuple(name for name, at in zip(limits.names, near, strict=True) if at),
     )
