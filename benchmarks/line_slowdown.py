@@ -6,9 +6,9 @@ places and heights; a fixed seed), each pre-grasp configuration the planner woul
 the planner plans there: the approach (0.10 m along the palm normal), the lift (0.10 m up)
 and a via's way down (0.15 m down onto the pre-grasp). Each line is planned at the cell's
 Cartesian limits and its joint demand taken at that timing (``joint_demand``: the slow-down
-it needs, 1 or less when none); with ``--unbounded``, a line needing slowing is also slowed
-as the planner did before ``motion.max_line_slowdown`` (up to three times, then the limit
-check). No collision check: this is about the joints only.
+it needs, 1 or less when none); with ``--unbounded``, a line needing slowing up to 5 times is
+also slowed as the planner did before ``motion.max_line_slowdown`` (up to three tries, then
+the limit check). No collision check: this is about the joints only.
 
 Per line it records the slow-down needed and the smallest singular value of the palm Jacobian
 along the line (every 10th sample; at the worst sample for a line needing slowing, with the
@@ -47,6 +47,9 @@ from planner.trajectory import (
 )
 
 BANDS = (1.0, 1.5, 2.0, 3.0, 5.0, math.inf)  # upper edges of the slow-down bands printed
+# --unbounded slows lines needing up to this much as before; one needing more is a crawl of
+# over 6.5 s per 0.1 m whatever it ends as, and slowing it costs up to 90 CPU s
+UNBOUNDED_UP_TO = 5.0
 
 
 def random_grasps(count: int, seed: int) -> list[tuple[str, np.ndarray]]:
@@ -128,7 +131,11 @@ def line_record(
             "slowdown": exc.slowdown / 1.05,  # the planner's try adds 5 % on top of the need
             "singular_value": exc.singular_value,
             "joints_at_limit": list(exc.joints_at_limit),
-            "unbounded": unbounded(kin, cell, q_start, displacement_m) if slowed else None,
+            "unbounded": (
+                unbounded(kin, cell, q_start, displacement_m)
+                if slowed and exc.slowdown / 1.05 <= UNBOUNDED_UP_TO
+                else None
+            ),
         }
     except PathTrackingError:
         return {

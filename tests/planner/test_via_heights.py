@@ -123,8 +123,8 @@ def _cup_thumb_finger_grasp(top_m: float, axis_x_m: float, axis_y_m: float, roll
 
 def test_a_refused_cup_grasp_keeps_the_first_failure_type_and_says_what_stopped_the_rest():
     # docs/execution.md's trial 1838 (axis at P (40, 50) mm, rolled 180 degrees) from home:
-    # the first pre-grasp configurations put the forearm in the coupler, the others break
-    # joint acceleration limits on the approach line
+    # the first pre-grasp configurations put the forearm in the coupler, the others' approach
+    # lines would need slowing beyond motion.max_line_slowdown (A2 runs into its limit)
     arm, cell = lab()
     kin = ArmKinematics(arm, cell.hand_mount.T_flange_P())
     top_m = float(load_object("cup", decompose_convex=False).mesh.bounds[1, 2])
@@ -144,9 +144,9 @@ def test_a_refused_cup_grasp_keeps_the_first_failure_type_and_says_what_stopped_
         + ")"
     )
     for a in attempts:
-        if a.cause.startswith("acceleration limit"):
+        if a.cause.startswith("slow-down limit"):
             assert a.segment == "approach" and "acceleration" in a.reason
-            assert "beyond its limit" in a.reason
+            assert "times slower, beyond the allowed" in a.reason
 
 
 def _cell_file(tmp_path, replace: str):
