@@ -38,8 +38,8 @@ Vec3 = Annotated[list[Position_m], Field(min_length=3, max_length=3)]  # a point
 Direction3 = Annotated[list[Real], Field(min_length=3, max_length=3)]  # any non-zero length
 Angles3_rad = Annotated[list[Angle_rad], Field(min_length=3, max_length=3)]
 PositiveVec3 = Annotated[list[Positive], Field(min_length=3, max_length=3)]
-# docs/motion.md, "Straight lines near a singularity": the lab cell's lines that pass need at
-# most ... ; a line needing more passes near a singularity and would crawl
+# docs/motion.md, "Lines that would crawl": the lab cell's lines that pass after slowing need
+# at most 2.3 times in all or at least 5.8 (10 s and more for 0.1 m): 3 keeps the first only
 DEFAULT_MAX_LINE_SLOWDOWN = 3.0
 
 
@@ -191,7 +191,8 @@ class MotionSettings(StrictModel):
         default_factory=lambda: [0.15]
     )
     # a straight line (approach, lift, a via's way down) that the joints could follow only
-    # slowed by more than this factor in all is refused: it passes near a singularity
+    # slowed by more than this factor in all is refused: it would crawl (a joint runs into its
+    # limit mid-line, or the line passes near a singularity)
     max_line_slowdown: Annotated[float, Field(ge=1.0, allow_inf_nan=False)] = (
         DEFAULT_MAX_LINE_SLOWDOWN
     )
