@@ -63,6 +63,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.optimize import linprog
 
 import sim_twin  # noqa: F401  (quiet PyBullet import)
 
@@ -84,7 +85,7 @@ from sim_twin.hand_config import HandConfig, load_hand
 from sim_twin.outcome import Verdict
 from sim_twin.trial import TrialFrame, TrialObjectLike, TrialRunner
 from sim_twin.trial_settings import TrialSettings
-from sim_twin.world import contact_points
+from sim_twin.world import GRAVITY_MPS2, contact_points
 from softhand_hw.emulator.plant import MotorCommand, PositionLoop
 from softhand_hw.protocol import ControlMode
 
@@ -98,6 +99,7 @@ class Experiment:
     current_limit_mA: float = 1500.0
     support_rolling_friction: float | None = None
     support_spinning_friction: float | None = None
+    pin_object: bool = False  # hold the object still in phase 1, release it with the support
 
 
 class PositionActuation:
@@ -162,6 +164,10 @@ class ExperimentRunner(TrialRunner):
         # Set by run_first_contact: the palm pose of the attempt and its first finger contact.
         self._first_T_O_P: np.ndarray | None = None
         self.first_contact: dict[str, Any] | None = None
+        # With ``pin_object``: the pin of this attempt, its start pose and what the release saw.
+        self._pin: int | None = None
+        self._pin_start_m: np.ndarray | None = None
+        self.release: dict[str, Any] | None = None
 
     def _add_support(self, client: int) -> int:
         body = super()._add_support(client)
@@ -178,11 +184,23 @@ class ExperimentRunner(TrialRunner):
     def build_scene(self, T_O_P: np.ndarray) -> tuple[int, SoftHandTwin, int, int]:
         client, twin, obj, support = super().build_scene(T_O_P)
         self.actuation = None
+        self._pin = None
+        self.release = None
+        if self.experiment.pin_object:
+            self._pin, self._pin_start_m = pin_body(client, obj)
         if self.experiment.actuation == "position":
             self.actuation = PositionActuation(
                 twin, self.hand, self.experiment, self.settings.timing.time_step_s
             )
         return client, twin, obj, support
+
+    def _release(self, client: int, twin: SoftHandTwin, obj: int, support: int) -> None:
+        """With ``pin_object``: record the pinned grasp, then free the object with the support."""
+        if self._pin is not None:
+            self.release = release_record(client, twin, obj, self._pin, self._pin_start_m)
+            p.removeConstraint(self._pin, physicsClientId=client)
+            self._pin = None
+        super()._release(client, twin, obj, support)
 
     def _frame(
         self, client: int, twin: SoftHandTwin, obj: int, t: float, support_present: bool
@@ -201,6 +219,200 @@ class ExperimentRunner(TrialRunner):
         finally:
             self._first_T_O_P = None
         return out, self.first_contact
+
+
+PIN_MAX_FORCE_N = 1.0e5  # far above any force of the hand (its contacts reach tens of N)
+PYRAMID_EDGES = 8  # friction-cone edges of the force-closure check (inscribed pyramid)
+MU_SEARCH_MAX = 10.0  # the mu_min search stops here, the bound a hand file's friction has
+
+
+def pin_body(client: int, obj: int) -> tuple[int, np.ndarray]:
+    """A fixed joint from the object's base to the world at its present pose; and that position.
+
+    Why: with the object held still the fingers close fully around it, so phase 2 tests the
+    closed hand's grasp and not what became of a free object during the closure.
+    """
+    pos, quat = p.getBasePositionAndOrientation(obj, physicsClientId=client)
+    pin = p.createConstraint(
+        obj,
+        -1,
+        -1,
+        -1,
+        p.JOINT_FIXED,
+        [0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0],
+        list(pos),
+        childFrameOrientation=list(quat),
+        physicsClientId=client,
+    )
+    p.changeConstraint(pin, maxForce=PIN_MAX_FORCE_N, physicsClientId=client)
+    return pin, np.array(pos)
+
+
+def release_record(
+    client: int, twin: SoftHandTwin, obj: int, pin: int, start_m: np.ndarray | None
+) -> dict[str, Any]:
+    """The pinned grasp at the end of phase 1: contacts, closure index, and whether any forces
+    within the contacts' friction cones could balance the object's weight (``force_closure``).
+
+    The world frame is the object frame at the start, and the object is pinned there, so
+    positions and directions are in the object frame O (+z up, gravity along -z).
+    """
+    com_m = np.array(p.getBasePositionAndOrientation(obj, physicsClientId=client)[0])
+    mass_kg = p.getDynamicsInfo(obj, -1, physicsClientId=client)[0]
+    object_mu = p.getDynamicsInfo(obj, -1, physicsClientId=client)[1]
+    link_mu: dict[int, float] = {}
+    points = []
+    hand_force_N = np.zeros(3)
+    for c in contact_points(client, twin.body, obj):
+        if c.link_a not in link_mu:  # Bullet multiplies the two bodies' lateral friction
+            hand_mu = p.getDynamicsInfo(twin.body, c.link_a, physicsClientId=client)[1]
+            link_mu[c.link_a] = float(hand_mu * object_mu)
+        push = -np.array(c.normal_on_b)  # the normal on the object points to the hand
+        hand_force_N += (
+            c.normal_force_N * push
+            - c.lateral_friction_1_N * np.array(c.lateral_friction_dir_1)
+            - c.lateral_friction_2_N * np.array(c.lateral_friction_dir_2)
+        )
+        points.append(
+            {
+                "link": twin.link_names.get(c.link_a, str(c.link_a)),
+                "point_mm": [round(1000.0 * float(v), 2) for v in c.position_on_b_m],
+                "push": [round(float(v), 4) for v in push],
+                "normal_force_N": round(float(c.normal_force_N), 4),
+                "mu": round(link_mu[c.link_a], 4),
+                "distance_mm": round(1000.0 * float(c.distance_m), 3),
+            }
+        )
+    links: dict[str, list[float]] = {}
+    for point in points:
+        tally = links.setdefault(point["link"], [0.0, 0.0])
+        tally[0] += point["normal_force_N"]
+        tally[1] += 1
+    weight_N = np.array([0.0, 0.0, -mass_kg * GRAVITY_MPS2])
+    pressed = [q for q in points if q["normal_force_N"] > 0.0]
+    pin_force = p.getConstraintState(pin, physicsClientId=client)
+    drift_m = 0.0 if start_m is None else float(np.linalg.norm(com_m - start_m))
+    return {
+        "closure_index_pct": twin.closure_index(twin.joint_angles()),
+        "drift_mm": round(1000.0 * drift_m, 4),
+        "pin_force_N": round(float(np.linalg.norm(pin_force[:3])), 3),
+        "hand_force_N": [round(float(v), 3) for v in hand_force_N],
+        "weight_N": round(float(-weight_N[2]), 4),
+        "links": [
+            {"link": name, "normal_force_N": round(force, 3), "points": int(n)}
+            for name, (force, n) in sorted(links.items())
+        ],
+        "points": points,
+        "force_closure": {
+            "pressed": force_closure_summary(pressed, com_m, weight_N),
+            "touching": force_closure_summary(points, com_m, weight_N),
+        },
+    }
+
+
+def _cone_edges(push: np.ndarray, mu: float, edges: int) -> np.ndarray:
+    """(edges, 3): the edges of the pyramid inscribed in the friction cone about ``push``."""
+    n = push / np.linalg.norm(push)
+    t1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(n, t1)
+    angles = 2.0 * np.pi * np.arange(edges) / edges
+    return n + mu * (np.cos(angles)[:, None] * t1 + np.sin(angles)[:, None] * t2)
+
+
+def weight_balance_feasible(
+    points_m: np.ndarray,
+    pushes: np.ndarray,
+    mus: np.ndarray,
+    com_m: np.ndarray,
+    weight_N: np.ndarray,
+    torque: bool = True,
+    normal_forces_N: np.ndarray | None = None,
+    edges: int = PYRAMID_EDGES,
+) -> bool:
+    """Whether contact forces inside the friction cones (a pyramid of ``edges``) can balance
+    the weight: the sum of forces cancels ``weight_N`` and, with ``torque``, their moment
+    about the centre of mass ``com_m`` is zero. Points (n, 3) in metres, pushes unit (n, 3)
+    into the object.
+
+    Why: it tells a contact set that cannot hold the object whatever the hand squeezes
+    (geometry) from one that could with the right forces. With ``normal_forces_N`` the normal
+    forces are fixed at those values and only the friction is free (the squeeze as recorded).
+    No bound on the forces otherwise: any squeeze counts.
+    """
+    n = len(points_m)
+    if n == 0:
+        return False
+    columns = []
+    for point, push, mu in zip(points_m, pushes, mus, strict=True):
+        for edge in _cone_edges(np.asarray(push, float), float(mu), edges):
+            row = list(edge)
+            if torque:  # moments in N x (m / 0.05 m), on the forces' scale
+                row += list(np.cross(np.asarray(point, float) - com_m, edge) / 0.05)
+            columns.append(row)
+    A_eq = np.array(columns).T
+    b_eq = list(-np.asarray(weight_N, float)) + ([0.0] * 3 if torque else [])
+    A_extra = b_extra = None
+    if normal_forces_N is not None:  # every point's edge weights sum to its normal force
+        A_extra = np.kron(np.eye(n), np.ones(edges))
+        b_extra = list(np.asarray(normal_forces_N, float))
+    if A_extra is not None:
+        A_eq = np.vstack([A_eq, A_extra])
+        b_eq = b_eq + b_extra
+    result = linprog(
+        np.zeros(A_eq.shape[1]), A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs"
+    )
+    return bool(result.status == 0)
+
+
+def minimum_mu(
+    points_m: np.ndarray, pushes: np.ndarray, com_m: np.ndarray, weight_N: np.ndarray
+) -> float | None:
+    """The least friction coefficient, the same at every point, at which the contact set can
+    balance the weight (force and moment); None if not even at ``MU_SEARCH_MAX``."""
+
+    def feasible(mu: float) -> bool:
+        mus = np.full(len(points_m), mu)
+        return weight_balance_feasible(points_m, pushes, mus, com_m, weight_N)
+
+    if not feasible(MU_SEARCH_MAX):
+        return None
+    if feasible(0.0):
+        return 0.0
+    low, high = 0.0, MU_SEARCH_MAX
+    while high - low > 1e-3:  # feasibility grows with mu: the cones only widen
+        mid = 0.5 * (low + high)
+        low, high = (low, mid) if feasible(mid) else (mid, high)
+    return round(high, 3)
+
+
+def force_closure_summary(
+    points: list[dict[str, Any]], com_m: np.ndarray, weight_N: np.ndarray
+) -> dict[str, Any]:
+    """``weight_balance_feasible`` and ``minimum_mu`` for recorded contact points."""
+    if not points:
+        return {
+            "n_points": 0,
+            "wrench": False,
+            "force_only": False,
+            "at_recorded_normals": False,
+            "mu_min": None,
+        }
+    at = np.array([q["point_mm"] for q in points]) / 1000.0
+    pushes = np.array([q["push"] for q in points], dtype=float)
+    pushes /= np.linalg.norm(pushes, axis=1, keepdims=True)
+    mus = np.array([q["mu"] for q in points], dtype=float)
+    normals = np.array([q["normal_force_N"] for q in points], dtype=float)
+    return {
+        "n_points": len(points),
+        "wrench": weight_balance_feasible(at, pushes, mus, com_m, weight_N),
+        "force_only": weight_balance_feasible(at, pushes, mus, com_m, weight_N, torque=False),
+        "at_recorded_normals": weight_balance_feasible(
+            at, pushes, mus, com_m, weight_N, normal_forces_N=normals
+        ),
+        "mu_min": minimum_mu(at, pushes, com_m, weight_N),
+    }
 
 
 def elevation_deg(z: float) -> float:
@@ -310,6 +522,8 @@ def run_shape(
                 }
                 if first_contact:
                     row["first_contact"] = first
+                if experiment.pin_object:
+                    row["release"] = runner.release
                 if runner.actuation is not None:
                     row["eta_end_Nm"] = runner.actuation.eta_Nm
                     row["eta_max_Nm"] = runner.actuation.eta_max_Nm
@@ -486,6 +700,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--support-rolling-friction", type=float, default=None)
     parser.add_argument("--support-spinning-friction", type=float, default=None)
     parser.add_argument(
+        "--pin-object",
+        action="store_true",
+        help="hold the object fixed in phase 1 and release it with the support (a diagnostic)",
+    )
+    parser.add_argument(
         "--first-contact",
         action="store_true",
         help="at the power poses, record the first finger contact's push in the palm frame",
@@ -541,6 +760,7 @@ def main() -> None:
         current_limit_mA=args.current_limit_mA,
         support_rolling_friction=args.support_rolling_friction,
         support_spinning_friction=args.support_spinning_friction,
+        pin_object=args.pin_object,
     )
     known = {s.name for s in CANONICAL_SHAPES}
     unknown = [s for s in args.shapes if s not in known]

@@ -231,7 +231,7 @@ class TrialRunner:
         endings: list[PhaseEnding] = []
         for phase, duration_s in ((1, timing.phase1_s), (2, timing.phase2_s)):
             if phase == 2:
-                p.removeBody(support, physicsClientId=client)
+                self._release(client, twin, obj, support)
                 support = -1
             emit = (
                 None
@@ -292,6 +292,16 @@ class TrialRunner:
             ended_early=ended_early,
             reason=reason,
         )
+
+    def _release(self, client: int, twin: SoftHandTwin, obj: int, support: int) -> None:
+        """The start of phase 2, before its first step: the support is taken away.
+
+        Why a method: an experiment that also held the object in phase 1 releases it here,
+        at the same instant (``benchmarks/canonical_grasps.py --pin-object``). The default
+        removes the support body and nothing else.
+        """
+        del twin, obj
+        p.removeBody(support, physicsClientId=client)
 
     def _run_phase(
         self,
