@@ -4,7 +4,7 @@ Run: .venv/bin/python benchmarks/canonical_grasps.py [--shapes ball65 ball100 bo
      [--campaign-attempts 400] [--hand softhand] [--json out.json]
      [--actuation torque|position [--position-ramp-s S] [--current-limit-mA I]]
      [--support-rolling-friction R] [--support-spinning-friction S] [--first-contact]
-     [--rolls DEG [DEG ...]] [--heights FRAC [FRAC ...]]
+     [--rolls DEG [DEG ...]] [--heights FRAC [FRAC ...]] [--pin-object]
      .venv/bin/python benchmarks/canonical_grasps.py --report out.json[.gz]
 
 Generates the four canonical shapes (planner.canonical) as mesh files in a temporary folder,
@@ -48,6 +48,27 @@ plane, positive into the palm) and ``mu_needed`` (tan of the angle between the p
 palm's inward normal: the friction a hold between that contact and the palm would need; null
 when the push does not point into the palm)). ``--report F`` prints the summary of such a file
 (plain or gzipped) without simulating.
+
+``--pin-object`` (a diagnostic, docs/twin.md "Tenth pass") holds the object at its start pose
+through phase 1 with a fixed joint to the world (``PIN_MAX_FORCE_N``), so the fingers close
+around a still object, and removes the joint together with the support at the start of phase 2
+(``TrialRunner._release``); the verdict is then judged as usual. Each power row then has
+``release``: what the pinned grasp was just before the release, in the object frame O (the
+world frame; +z up, gravity along -z): ``closure_index_pct``, ``drift_mm`` (how far the
+object's centre of mass moved from its start while pinned), ``pin_force_N`` (magnitude of the
+pin's reaction force), ``hand_force_N`` (the hand's resultant force on the object, [x, y, z]),
+``weight_N``, ``links`` (per touching hand link: ``link``, ``normal_force_N`` summed over its
+points, ``points``), ``points`` (every hand-object contact point: ``link``, ``point_mm``,
+``push`` (unit, the direction the link pushes the object), ``normal_force_N``, ``mu`` (the
+effective friction: the link's times the object's), ``distance_mm``) and ``force_closure``
+with ``pressed`` (the points with a positive normal force) and ``touching`` (all points), each
+``n_points``, ``wrench`` (whether forces inside the friction cones at ``mu`` can balance the
+weight, force and moment about the centre of mass: a linear programme over an inscribed
+8-edge pyramid, no bound on the forces), ``force_only`` (the same for the force alone),
+``at_recorded_normals`` (the wrench with each point's normal force fixed at its recorded value,
+only the friction free) and ``mu_min`` (the least friction, the same at every point, at which
+``wrench`` holds; null if not even at 10). Without the option nothing of this runs and the
+trial is the campaign's, bit for bit.
 """
 
 from __future__ import annotations
@@ -654,6 +675,9 @@ def print_report(results: list[dict[str, Any]]) -> None:
                         f"mu {mu} "
                         f"({link['normal_force_N']:.2f} N)"
                     )
+        releases = [(r["label"], r["release"]) for r in power if r.get("release")]
+        if releases:
+            print_releases(releases)
         rows = result.get("campaign", [])
         if not rows:
             continue
@@ -678,6 +702,39 @@ def print_report(results: list[dict[str, Any]]) -> None:
                 f"{elevation_deg(r['palm_normal'][2]):+6.1f} deg {pose_kind(r['palm_normal']):<10}"
                 f"{r['closure_index_pct']:5.1f}  {_counts(r['contacts'])}"
             )
+
+
+def _mu_text(mu: float | None) -> str:
+    return "none" if mu is None else f"{mu:.2f}"
+
+
+def print_releases(releases: list[tuple[str, dict[str, Any]]]) -> None:
+    """The pinned grasps at their release (``--pin-object``): per pose, and the tallies."""
+    print(
+        "  at the release (pinned): pose, CI %, drift mm, links (normal N), "
+        "force closure pressed: wrench/force/at recorded normals, mu_min; touching: mu_min"
+    )
+    tally = {"wrench": 0, "force_only": 0, "at_recorded_normals": 0}
+    for label, rel in releases:
+        links = " ".join(f"{q['link']}({q['normal_force_N']:.1f})" for q in rel["links"])
+        fc, touching = rel["force_closure"]["pressed"], rel["force_closure"]["touching"]
+        flags = "/".join("y" if fc[k] else "n" for k in tally)
+        for k in tally:
+            tally[k] += bool(fc[k])
+        print(
+            f"    {label:<16} {rel['closure_index_pct']:5.1f} {rel['drift_mm']:6.3f}  "
+            f"{flags}  mu_min {_mu_text(fc['mu_min'])}; touching {_mu_text(touching['mu_min'])}"
+            f"  {links or 'no contact'}"
+        )
+    mus = [rel["force_closure"]["pressed"]["mu_min"] for _, rel in releases]
+    finite = sorted(m for m in mus if m is not None)
+    print(
+        f"  force closure of the pressed contacts at the twin's friction, of {len(releases)}: "
+        f"wrench {tally['wrench']}, force only {tally['force_only']}, at the recorded normal "
+        f"forces {tally['at_recorded_normals']}; mu_min "
+        + (f"{finite[0]:.2f}-{finite[-1]:.2f}" if finite else "-")
+        + f" ({len(finite)} poses), none up to {MU_SEARCH_MAX:g}: {len(mus) - len(finite)}"
+    )
 
 
 def load_results(path: Path) -> list[dict[str, Any]]:
