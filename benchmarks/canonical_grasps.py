@@ -57,7 +57,7 @@ around a still object, and removes the joint together with the support at the st
 world frame; +z up, gravity along -z): ``closure_index_pct``, ``drift_mm`` (how far the
 object's centre of mass moved from its start while pinned), ``pin_force_N`` (magnitude of the
 pin's reaction force), ``hand_force_N`` (the hand's resultant force on the object, [x, y, z]),
-``weight_N``, ``links`` (per touching hand link: ``link``, ``normal_force_N`` summed over its
+``weight_N``, ``com_mm`` (the centre of mass, the moments' origin), ``links`` (per touching hand link: ``link``, ``normal_force_N`` summed over its
 points, ``points``), ``points`` (every hand-object contact point: ``link``, ``point_mm``,
 ``push`` (unit, the direction the link pushes the object), ``normal_force_N``, ``mu`` (the
 effective friction: the link's times the object's), ``distance_mm``) and ``force_closure``
@@ -320,6 +320,7 @@ def release_record(
         "pin_force_N": round(float(np.linalg.norm(pin_force[:3])), 3),
         "hand_force_N": [round(float(v), 3) for v in hand_force_N],
         "weight_N": round(float(-weight_N[2]), 4),
+        "com_mm": [round(1000.0 * float(v), 3) for v in com_m],
         "links": [
             {"link": name, "normal_force_N": round(force, 3), "points": int(n)}
             for name, (force, n) in sorted(links.items())
