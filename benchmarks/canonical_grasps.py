@@ -50,25 +50,25 @@ when the push does not point into the palm)). ``--report F`` prints the summary 
 (plain or gzipped) without simulating.
 
 ``--pin-object`` (a diagnostic, docs/twin.md "Tenth pass") holds the object at its start pose
-through phase 1 with a fixed joint to the world (``PIN_MAX_FORCE_N``), so the fingers close
-around a still object, and removes the joint together with the support at the start of phase 2
+through phase 1 with a fixed joint to the world (``PIN_MAX_FORCE_N``), so the fingers close around
+a still object, and removes the joint together with the support at the start of phase 2
 (``TrialRunner._release``); the verdict is then judged as usual. Each power row then has
-``release``: what the pinned grasp was just before the release, in the object frame O (the
-world frame; +z up, gravity along -z): ``closure_index_pct``, ``drift_mm`` (how far the
-object's centre of mass moved from its start while pinned), ``pin_force_N`` (magnitude of the
-pin's reaction force), ``hand_force_N`` (the hand's resultant force on the object, [x, y, z]),
-``weight_N``, ``com_mm`` (the centre of mass, the moments' origin), ``links`` (per touching hand link: ``link``, ``normal_force_N`` summed over its
-points, ``points``), ``points`` (every hand-object contact point: ``link``, ``point_mm``,
-``push`` (unit, the direction the link pushes the object), ``normal_force_N``, ``mu`` (the
-effective friction: the link's times the object's), ``distance_mm``) and ``force_closure``
-with ``pressed`` (the points with a positive normal force) and ``touching`` (all points), each
-``n_points``, ``wrench`` (whether forces inside the friction cones at ``mu`` can balance the
-weight, force and moment about the centre of mass: a linear programme over an inscribed
-8-edge pyramid, no bound on the forces), ``force_only`` (the same for the force alone),
-``at_recorded_normals`` (the wrench with each point's normal force fixed at its recorded value,
-only the friction free) and ``mu_min`` (the least friction, the same at every point, at which
-``wrench`` holds; null if not even at 10). Without the option nothing of this runs and the
-trial is the campaign's, bit for bit.
+``release``: what the pinned grasp was just before the release, in the object frame O (the world
+frame; +z up, gravity along -z): ``closure_index_pct``, ``drift_mm`` (how far the object's centre
+of mass moved from its start while pinned), ``pin_force_N`` (magnitude of the pin's reaction
+force), ``hand_force_N`` (the hand's resultant force on the object, [x, y, z]), ``weight_N``,
+``com_mm`` (the centre of mass, the moments' origin), ``links`` (per touching hand link: ``link``,
+``normal_force_N`` summed over its points, ``points``), ``points`` (every hand-object contact
+point: ``link``, ``point_mm``, ``push`` (unit, the direction the link pushes the object),
+``normal_force_N``, ``mu`` (the effective friction: the link's times the object's),
+``distance_mm``) and ``force_closure`` with ``pressed`` (the points with a positive normal force)
+and ``touching`` (all points), each ``n_points``, ``wrench`` (whether forces inside the friction
+cones at ``mu`` can balance the weight, force and moment about the centre of mass: a linear
+programme over an inscribed 8-edge pyramid, no bound on the forces), ``force_only`` (the same for
+the force alone), ``at_recorded_normals`` (the wrench with each point's normal force fixed at its
+recorded value, only the friction free) and ``mu_min`` (the least friction, the same at every
+point, at which ``wrench`` holds; null if not even at 10). Without the option nothing of this runs
+and the trial is the campaign's, bit for bit.
 """
 
 from __future__ import annotations
