@@ -730,7 +730,7 @@ def print_releases(releases: list[tuple[str, dict[str, Any]]]) -> None:
     mus = [rel["force_closure"]["pressed"]["mu_min"] for _, rel in releases]
     finite = sorted(m for m in mus if m is not None)
     print(
-        f"  force closure of the pressed contacts at the twin's friction, of {len(releases)}: "
+        f"  force closure of the pressed contacts at their friction (mu), of {len(releases)}: "
         f"wrench {tally['wrench']}, force only {tally['force_only']}, at the recorded normal "
         f"forces {tally['at_recorded_normals']}; mu_min "
         + (f"{finite[0]:.2f}-{finite[-1]:.2f}" if finite else "-")
