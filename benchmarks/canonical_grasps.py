@@ -55,20 +55,22 @@ a still object, and removes the joint together with the support at the start of 
 (``TrialRunner._release``); the verdict is then judged as usual. Each power row then has
 ``release``: what the pinned grasp was just before the release, in the object frame O (the world
 frame; +z up, gravity along -z): ``closure_index_pct``, ``drift_mm`` (how far the object's centre
-of mass moved from its start while pinned), ``pin_force_N`` (magnitude of the pin's reaction
-force), ``hand_force_N`` (the hand's resultant force on the object, [x, y, z]), ``weight_N``,
-``com_mm`` (the centre of mass, the moments' origin), ``links`` (per touching hand link: ``link``,
-``normal_force_N`` summed over its points, ``points``), ``points`` (every hand-object contact
-point: ``link``, ``point_mm``, ``push`` (unit, the direction the link pushes the object),
-``normal_force_N``, ``mu`` (the effective friction: the link's times the object's),
-``distance_mm``) and ``force_closure`` with ``pressed`` (the points with a positive normal force)
-and ``touching`` (all points), each ``n_points``, ``wrench`` (whether forces inside the friction
-cones at ``mu`` can balance the weight, force and moment about the centre of mass: a linear
-programme over an inscribed 8-edge pyramid, no bound on the forces), ``force_only`` (the same for
-the force alone), ``at_recorded_normals`` (the wrench with each point's normal force fixed at its
-recorded value, only the friction free) and ``mu_min`` (the least friction, the same at every
-point, at which ``wrench`` holds; null if not even at 10). Without the option nothing of this runs
-and the trial is the campaign's, bit for bit.
+of mass moved from its start while pinned), ``pin_force_N`` (magnitude of the pin's reaction force)
+and ``pin_force_xyz_N`` (that force on the object, [x, y, z]), ``hand_force_N`` (the hand's
+resultant force on the object, [x, y, z]), ``support_force_N`` (the support's, [x, y, z]),
+``weight_N``, ``com_mm`` (the centre of mass, the moments' origin), ``links`` (per touching hand
+link: ``link``, ``normal_force_N`` summed over its points, ``points``), ``points`` (every
+hand-object contact point: ``link``, ``point_mm``, ``push`` (unit, the direction the link pushes
+the object), ``normal_force_N``, ``friction_N`` (its friction force on the object, [x, y, z]),
+``mu`` (the effective friction: the link's times the object's), ``distance_mm``) and
+``force_closure`` with ``pressed`` (the points with a positive normal force) and ``touching`` (all
+points), each ``n_points``, ``wrench`` (whether forces inside the friction cones at ``mu`` can
+balance the weight, force and moment about the centre of mass: a linear programme over an inscribed
+8-edge pyramid, no bound on the forces), ``force_only`` (the same for the force alone),
+``at_recorded_normals`` (the wrench with each point's normal force fixed at its recorded value,
+only the friction free) and ``mu_min`` (the least friction, the same at every point, at which
+``wrench`` holds; null if not even at 10). Without the option nothing of this runs and the trial is
+the campaign's, bit for bit.
 """
 
 from __future__ import annotations
@@ -290,17 +292,21 @@ def release_record(
             hand_mu = p.getDynamicsInfo(twin.body, c.link_a, physicsClientId=client)[1]
             link_mu[c.link_a] = float(hand_mu * object_mu)
         push = -np.array(c.normal_on_b)  # the normal on the object points to the hand
-        hand_force_N += (
-            c.normal_force_N * push
-            - c.lateral_friction_1_N * np.array(c.lateral_friction_dir_1)
-            - c.lateral_friction_2_N * np.array(c.lateral_friction_dir_2)
-        )
+        # PyBullet turns the normal to the order asked for but not the friction directions,
+        # which keep its own pair's order: in the trial's world (the object made first) they
+        # are the friction on the object, as the pin's reaction confirms (the forces on the
+        # pinned object sum to zero: tests/sim_twin/test_pin_object.py).
+        friction_N = c.lateral_friction_1_N * np.array(
+            c.lateral_friction_dir_1
+        ) + c.lateral_friction_2_N * np.array(c.lateral_friction_dir_2)
+        hand_force_N += c.normal_force_N * push + friction_N
         points.append(
             {
                 "link": twin.link_names.get(c.link_a, str(c.link_a)),
                 "point_mm": [round(1000.0 * float(v), 2) for v in c.position_on_b_m],
                 "push": [round(float(v), 4) for v in push],
                 "normal_force_N": round(float(c.normal_force_N), 4),
+                "friction_N": [round(float(v), 4) for v in friction_N],
                 "mu": round(link_mu[c.link_a], 4),
                 "distance_mm": round(1000.0 * float(c.distance_m), 3),
             }
@@ -312,13 +318,24 @@ def release_record(
         tally[1] += 1
     weight_N = np.array([0.0, 0.0, -mass_kg * GRAVITY_MPS2])
     pressed = [q for q in points if q["normal_force_N"] > 0.0]
-    pin_force = p.getConstraintState(pin, physicsClientId=client)
+    pin_force = p.getConstraintState(pin, physicsClientId=client)  # on the object
+    support_N = np.zeros(3)
+    for index in range(p.getNumBodies(physicsClientId=client)):
+        body = p.getBodyUniqueId(index, physicsClientId=client)
+        if body in (obj, twin.body):
+            continue
+        for c in contact_points(client, body, obj):  # the same conventions as the hand's
+            support_N += -c.normal_force_N * np.array(c.normal_on_b)
+            support_N += c.lateral_friction_1_N * np.array(c.lateral_friction_dir_1)
+            support_N += c.lateral_friction_2_N * np.array(c.lateral_friction_dir_2)
     drift_m = 0.0 if start_m is None else float(np.linalg.norm(com_m - start_m))
     return {
         "closure_index_pct": twin.closure_index(twin.joint_angles()),
         "drift_mm": round(1000.0 * drift_m, 4),
         "pin_force_N": round(float(np.linalg.norm(pin_force[:3])), 3),
+        "pin_force_xyz_N": [round(float(v), 3) for v in pin_force[:3]],
         "hand_force_N": [round(float(v), 3) for v in hand_force_N],
+        "support_force_N": [round(float(v), 3) for v in support_N],
         "weight_N": round(float(-weight_N[2]), 4),
         "com_mm": [round(1000.0 * float(v), 3) for v in com_m],
         "links": [

@@ -90,6 +90,17 @@ def test_the_pin_holds_the_object_still_in_phase_1_and_lets_it_go_in_phase_2(bal
     assert {q["link"] for q in release["points"]} >= {"little_distal"}
     assert all(q["mu"] == pytest.approx(0.5) for q in release["points"])
     assert release["closure_index_pct"] < 70.0  # the fingers stopped on the ball
+    # The pinned ball is still: the forces on it (hand, support, weight, pin) sum to zero. This
+    # checks the sign of the recorded friction, which PyBullet does not turn with the query.
+    total_N = (
+        np.array(release["hand_force_N"])
+        + np.array(release["support_force_N"])
+        + np.array([0.0, 0.0, -release["weight_N"]])
+        + np.array(release["pin_force_xyz_N"])
+    )
+    friction_N = sum(np.linalg.norm(q["friction_N"]) for q in release["points"])
+    assert friction_N > 1.0  # friction that a wrong sign would show
+    assert np.linalg.norm(total_N) < 0.05 + 0.01 * release["pin_force_N"]
     # Released with the support, the object is free in phase 2: it moves off its start.
     after = [f for f in frames if not f.support_present]
     assert after, "phase 2 never recorded"
