@@ -4,7 +4,7 @@ Run: .venv/bin/python benchmarks/canonical_grasps.py [--shapes ball65 ball100 bo
      [--campaign-attempts 400] [--hand softhand] [--json out.json]
      [--actuation torque|position [--position-ramp-s S] [--current-limit-mA I]]
      [--support-rolling-friction R] [--support-spinning-friction S] [--first-contact]
-     [--rolls DEG [DEG ...]] [--heights FRAC [FRAC ...]]
+     [--rolls DEG [DEG ...]] [--heights FRAC [FRAC ...]] [--pin-object]
      .venv/bin/python benchmarks/canonical_grasps.py --report out.json[.gz]
 
 Generates the four canonical shapes (planner.canonical) as mesh files in a temporary folder,
@@ -48,6 +48,29 @@ plane, positive into the palm) and ``mu_needed`` (tan of the angle between the p
 palm's inward normal: the friction a hold between that contact and the palm would need; null
 when the push does not point into the palm)). ``--report F`` prints the summary of such a file
 (plain or gzipped) without simulating.
+
+``--pin-object`` (a diagnostic, docs/twin.md "Tenth pass") holds the object at its start pose
+through phase 1 with a fixed joint to the world (``PIN_MAX_FORCE_N``), so the fingers close around
+a still object, and removes the joint together with the support at the start of phase 2
+(``TrialRunner._release``); the verdict is then judged as usual. Each power row then has
+``release``: what the pinned grasp was just before the release, in the object frame O (the world
+frame; +z up, gravity along -z): ``closure_index_pct``, ``drift_mm`` (how far the object's centre
+of mass moved from its start while pinned), ``pin_force_N`` (magnitude of the pin's reaction force)
+and ``pin_force_xyz_N`` (that force on the object, [x, y, z]), ``hand_force_N`` (the hand's
+resultant force on the object, [x, y, z]), ``support_force_N`` (the support's, [x, y, z]),
+``weight_N``, ``com_mm`` (the centre of mass, the moments' origin), ``links`` (per touching hand
+link: ``link``, ``normal_force_N`` summed over its points, ``points``), ``points`` (every
+hand-object contact point: ``link``, ``point_mm``, ``push`` (unit, the direction the link pushes
+the object), ``normal_force_N``, ``friction_N`` (its friction force on the object, [x, y, z]),
+``mu`` (the effective friction: the link's times the object's), ``distance_mm``) and
+``force_closure`` with ``pressed`` (the points with a positive normal force) and ``touching`` (all
+points), each ``n_points``, ``wrench`` (whether forces inside the friction cones at ``mu`` can
+balance the weight, force and moment about the centre of mass: a linear programme over an inscribed
+8-edge pyramid, no bound on the forces), ``force_only`` (the same for the force alone),
+``at_recorded_normals`` (the wrench with each point's normal force fixed at its recorded value,
+only the friction free) and ``mu_min`` (the least friction, the same at every point, at which
+``wrench`` holds; null if not even at 10). Without the option nothing of this runs and the trial is
+the campaign's, bit for bit.
 """
 
 from __future__ import annotations
@@ -63,6 +86,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.optimize import linprog
 
 import sim_twin  # noqa: F401  (quiet PyBullet import)
 
@@ -84,7 +108,7 @@ from sim_twin.hand_config import HandConfig, load_hand
 from sim_twin.outcome import Verdict
 from sim_twin.trial import TrialFrame, TrialObjectLike, TrialRunner
 from sim_twin.trial_settings import TrialSettings
-from sim_twin.world import contact_points
+from sim_twin.world import GRAVITY_MPS2, contact_points
 from softhand_hw.emulator.plant import MotorCommand, PositionLoop
 from softhand_hw.protocol import ControlMode
 
@@ -98,6 +122,7 @@ class Experiment:
     current_limit_mA: float = 1500.0
     support_rolling_friction: float | None = None
     support_spinning_friction: float | None = None
+    pin_object: bool = False  # hold the object still in phase 1, release it with the support
 
 
 class PositionActuation:
@@ -162,6 +187,10 @@ class ExperimentRunner(TrialRunner):
         # Set by run_first_contact: the palm pose of the attempt and its first finger contact.
         self._first_T_O_P: np.ndarray | None = None
         self.first_contact: dict[str, Any] | None = None
+        # With ``pin_object``: the pin of this attempt, its start pose and what the release saw.
+        self._pin: int | None = None
+        self._pin_start_m: np.ndarray | None = None
+        self.release: dict[str, Any] | None = None
 
     def _add_support(self, client: int) -> int:
         body = super()._add_support(client)
@@ -178,11 +207,23 @@ class ExperimentRunner(TrialRunner):
     def build_scene(self, T_O_P: np.ndarray) -> tuple[int, SoftHandTwin, int, int]:
         client, twin, obj, support = super().build_scene(T_O_P)
         self.actuation = None
+        self._pin = None
+        self.release = None
+        if self.experiment.pin_object:
+            self._pin, self._pin_start_m = pin_body(client, obj)
         if self.experiment.actuation == "position":
             self.actuation = PositionActuation(
                 twin, self.hand, self.experiment, self.settings.timing.time_step_s
             )
         return client, twin, obj, support
+
+    def _release(self, client: int, twin: SoftHandTwin, obj: int, support: int) -> None:
+        """With ``pin_object``: record the pinned grasp, then free the object with the support."""
+        if self._pin is not None:
+            self.release = release_record(client, twin, obj, self._pin, self._pin_start_m)
+            p.removeConstraint(self._pin, physicsClientId=client)
+            self._pin = None
+        super()._release(client, twin, obj, support)
 
     def _frame(
         self, client: int, twin: SoftHandTwin, obj: int, t: float, support_present: bool
@@ -201,6 +242,216 @@ class ExperimentRunner(TrialRunner):
         finally:
             self._first_T_O_P = None
         return out, self.first_contact
+
+
+PIN_MAX_FORCE_N = 1.0e5  # far above any force of the hand (its contacts reach tens of N)
+PYRAMID_EDGES = 8  # friction-cone edges of the force-closure check (inscribed pyramid)
+MU_SEARCH_MAX = 10.0  # the mu_min search stops here, the bound a hand file's friction has
+
+
+def pin_body(client: int, obj: int) -> tuple[int, np.ndarray]:
+    """A fixed joint from the object's base to the world at its present pose; and that position.
+
+    Why: with the object held still the fingers close fully around it, so phase 2 tests the
+    closed hand's grasp and not what became of a free object during the closure.
+    """
+    pos, quat = p.getBasePositionAndOrientation(obj, physicsClientId=client)
+    pin = p.createConstraint(
+        obj,
+        -1,
+        -1,
+        -1,
+        p.JOINT_FIXED,
+        [0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0],
+        list(pos),
+        childFrameOrientation=list(quat),
+        physicsClientId=client,
+    )
+    p.changeConstraint(pin, maxForce=PIN_MAX_FORCE_N, physicsClientId=client)
+    return pin, np.array(pos)
+
+
+def release_record(
+    client: int, twin: SoftHandTwin, obj: int, pin: int, start_m: np.ndarray | None
+) -> dict[str, Any]:
+    """The pinned grasp at the end of phase 1: contacts, closure index, and whether any forces
+    within the contacts' friction cones could balance the object's weight (``force_closure``).
+
+    The world frame is the object frame at the start, and the object is pinned there, so
+    positions and directions are in the object frame O (+z up, gravity along -z).
+    """
+    com_m = np.array(p.getBasePositionAndOrientation(obj, physicsClientId=client)[0])
+    mass_kg = p.getDynamicsInfo(obj, -1, physicsClientId=client)[0]
+    object_mu = p.getDynamicsInfo(obj, -1, physicsClientId=client)[1]
+    link_mu: dict[int, float] = {}
+    points = []
+    hand_force_N = np.zeros(3)
+    for c in contact_points(client, twin.body, obj):
+        if c.link_a not in link_mu:  # Bullet multiplies the two bodies' lateral friction
+            hand_mu = p.getDynamicsInfo(twin.body, c.link_a, physicsClientId=client)[1]
+            link_mu[c.link_a] = float(hand_mu * object_mu)
+        push = -np.array(c.normal_on_b)  # the normal on the object points to the hand
+        # PyBullet turns the normal to the order asked for but not the friction directions,
+        # which keep its own pair's order: in the trial's world (the object made first) they
+        # are the friction on the object, as the pin's reaction confirms (the forces on the
+        # pinned object sum to zero: tests/sim_twin/test_pin_object.py).
+        friction_N = c.lateral_friction_1_N * np.array(
+            c.lateral_friction_dir_1
+        ) + c.lateral_friction_2_N * np.array(c.lateral_friction_dir_2)
+        hand_force_N += c.normal_force_N * push + friction_N
+        points.append(
+            {
+                "link": twin.link_names.get(c.link_a, str(c.link_a)),
+                "point_mm": [round(1000.0 * float(v), 2) for v in c.position_on_b_m],
+                "push": [round(float(v), 4) for v in push],
+                "normal_force_N": round(float(c.normal_force_N), 4),
+                "friction_N": [round(float(v), 4) for v in friction_N],
+                "mu": round(link_mu[c.link_a], 4),
+                "distance_mm": round(1000.0 * float(c.distance_m), 3),
+            }
+        )
+    links: dict[str, list[float]] = {}
+    for point in points:
+        tally = links.setdefault(point["link"], [0.0, 0.0])
+        tally[0] += point["normal_force_N"]
+        tally[1] += 1
+    weight_N = np.array([0.0, 0.0, -mass_kg * GRAVITY_MPS2])
+    pressed = [q for q in points if q["normal_force_N"] > 0.0]
+    pin_force = p.getConstraintState(pin, physicsClientId=client)  # on the object
+    support_N = np.zeros(3)
+    for index in range(p.getNumBodies(physicsClientId=client)):
+        body = p.getBodyUniqueId(index, physicsClientId=client)
+        if body in (obj, twin.body):
+            continue
+        for c in contact_points(client, body, obj):  # the same conventions as the hand's
+            support_N += -c.normal_force_N * np.array(c.normal_on_b)
+            support_N += c.lateral_friction_1_N * np.array(c.lateral_friction_dir_1)
+            support_N += c.lateral_friction_2_N * np.array(c.lateral_friction_dir_2)
+    drift_m = 0.0 if start_m is None else float(np.linalg.norm(com_m - start_m))
+    return {
+        "closure_index_pct": twin.closure_index(twin.joint_angles()),
+        "drift_mm": round(1000.0 * drift_m, 4),
+        "pin_force_N": round(float(np.linalg.norm(pin_force[:3])), 3),
+        "pin_force_xyz_N": [round(float(v), 3) for v in pin_force[:3]],
+        "hand_force_N": [round(float(v), 3) for v in hand_force_N],
+        "support_force_N": [round(float(v), 3) for v in support_N],
+        "weight_N": round(float(-weight_N[2]), 4),
+        "com_mm": [round(1000.0 * float(v), 3) for v in com_m],
+        "links": [
+            {"link": name, "normal_force_N": round(force, 3), "points": int(n)}
+            for name, (force, n) in sorted(links.items())
+        ],
+        "points": points,
+        "force_closure": {
+            "pressed": force_closure_summary(pressed, com_m, weight_N),
+            "touching": force_closure_summary(points, com_m, weight_N),
+        },
+    }
+
+
+def _cone_edges(push: np.ndarray, mu: float, edges: int) -> np.ndarray:
+    """(edges, 3): the edges of the pyramid inscribed in the friction cone about ``push``."""
+    n = push / np.linalg.norm(push)
+    t1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(n, t1)
+    angles = 2.0 * np.pi * np.arange(edges) / edges
+    return n + mu * (np.cos(angles)[:, None] * t1 + np.sin(angles)[:, None] * t2)
+
+
+def weight_balance_feasible(
+    points_m: np.ndarray,
+    pushes: np.ndarray,
+    mus: np.ndarray,
+    com_m: np.ndarray,
+    weight_N: np.ndarray,
+    torque: bool = True,
+    normal_forces_N: np.ndarray | None = None,
+    edges: int = PYRAMID_EDGES,
+) -> bool:
+    """Whether contact forces inside the friction cones (a pyramid of ``edges``) can balance
+    the weight: the sum of forces cancels ``weight_N`` and, with ``torque``, their moment
+    about the centre of mass ``com_m`` is zero. Points (n, 3) in metres, pushes unit (n, 3)
+    into the object.
+
+    Why: it tells a contact set that cannot hold the object whatever the hand squeezes
+    (geometry) from one that could with the right forces. With ``normal_forces_N`` the normal
+    forces are fixed at those values and only the friction is free (the squeeze as recorded).
+    No bound on the forces otherwise: any squeeze counts.
+    """
+    n = len(points_m)
+    if n == 0:
+        return False
+    columns = []
+    for point, push, mu in zip(points_m, pushes, mus, strict=True):
+        for edge in _cone_edges(np.asarray(push, float), float(mu), edges):
+            row = list(edge)
+            if torque:  # moments in N x (m / 0.05 m), on the forces' scale
+                row += list(np.cross(np.asarray(point, float) - com_m, edge) / 0.05)
+            columns.append(row)
+    A_eq = np.array(columns).T
+    b_eq = list(-np.asarray(weight_N, float)) + ([0.0] * 3 if torque else [])
+    A_extra = b_extra = None
+    if normal_forces_N is not None:  # every point's edge weights sum to its normal force
+        A_extra = np.kron(np.eye(n), np.ones(edges))
+        b_extra = list(np.asarray(normal_forces_N, float))
+    if A_extra is not None:
+        A_eq = np.vstack([A_eq, A_extra])
+        b_eq = b_eq + b_extra
+    result = linprog(
+        np.zeros(A_eq.shape[1]), A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs"
+    )
+    return bool(result.status == 0)
+
+
+def minimum_mu(
+    points_m: np.ndarray, pushes: np.ndarray, com_m: np.ndarray, weight_N: np.ndarray
+) -> float | None:
+    """The least friction coefficient, the same at every point, at which the contact set can
+    balance the weight (force and moment); None if not even at ``MU_SEARCH_MAX``."""
+
+    def feasible(mu: float) -> bool:
+        mus = np.full(len(points_m), mu)
+        return weight_balance_feasible(points_m, pushes, mus, com_m, weight_N)
+
+    if not feasible(MU_SEARCH_MAX):
+        return None
+    if feasible(0.0):
+        return 0.0
+    low, high = 0.0, MU_SEARCH_MAX
+    while high - low > 1e-3:  # feasibility grows with mu: the cones only widen
+        mid = 0.5 * (low + high)
+        low, high = (low, mid) if feasible(mid) else (mid, high)
+    return round(high, 3)
+
+
+def force_closure_summary(
+    points: list[dict[str, Any]], com_m: np.ndarray, weight_N: np.ndarray
+) -> dict[str, Any]:
+    """``weight_balance_feasible`` and ``minimum_mu`` for recorded contact points."""
+    if not points:
+        return {
+            "n_points": 0,
+            "wrench": False,
+            "force_only": False,
+            "at_recorded_normals": False,
+            "mu_min": None,
+        }
+    at = np.array([q["point_mm"] for q in points]) / 1000.0
+    pushes = np.array([q["push"] for q in points], dtype=float)
+    pushes /= np.linalg.norm(pushes, axis=1, keepdims=True)
+    mus = np.array([q["mu"] for q in points], dtype=float)
+    normals = np.array([q["normal_force_N"] for q in points], dtype=float)
+    return {
+        "n_points": len(points),
+        "wrench": weight_balance_feasible(at, pushes, mus, com_m, weight_N),
+        "force_only": weight_balance_feasible(at, pushes, mus, com_m, weight_N, torque=False),
+        "at_recorded_normals": weight_balance_feasible(
+            at, pushes, mus, com_m, weight_N, normal_forces_N=normals
+        ),
+        "mu_min": minimum_mu(at, pushes, com_m, weight_N),
+    }
 
 
 def elevation_deg(z: float) -> float:
@@ -310,6 +561,8 @@ def run_shape(
                 }
                 if first_contact:
                     row["first_contact"] = first
+                if experiment.pin_object:
+                    row["release"] = runner.release
                 if runner.actuation is not None:
                     row["eta_end_Nm"] = runner.actuation.eta_Nm
                     row["eta_max_Nm"] = runner.actuation.eta_max_Nm
@@ -440,6 +693,9 @@ def print_report(results: list[dict[str, Any]]) -> None:
                         f"mu {mu} "
                         f"({link['normal_force_N']:.2f} N)"
                     )
+        releases = [(r["label"], r["release"]) for r in power if r.get("release")]
+        if releases:
+            print_releases(releases)
         rows = result.get("campaign", [])
         if not rows:
             continue
@@ -466,6 +722,39 @@ def print_report(results: list[dict[str, Any]]) -> None:
             )
 
 
+def _mu_text(mu: float | None) -> str:
+    return "none" if mu is None else f"{mu:.2f}"
+
+
+def print_releases(releases: list[tuple[str, dict[str, Any]]]) -> None:
+    """The pinned grasps at their release (``--pin-object``): per pose, and the tallies."""
+    print(
+        "  at the release (pinned): pose, CI %, drift mm, links (normal N), "
+        "force closure pressed: wrench/force/at recorded normals, mu_min; touching: mu_min"
+    )
+    tally = {"wrench": 0, "force_only": 0, "at_recorded_normals": 0}
+    for label, rel in releases:
+        links = " ".join(f"{q['link']}({q['normal_force_N']:.1f})" for q in rel["links"])
+        fc, touching = rel["force_closure"]["pressed"], rel["force_closure"]["touching"]
+        flags = "/".join("y" if fc[k] else "n" for k in tally)
+        for k in tally:
+            tally[k] += bool(fc[k])
+        print(
+            f"    {label:<16} {rel['closure_index_pct']:5.1f} {rel['drift_mm']:6.3f}  "
+            f"{flags}  mu_min {_mu_text(fc['mu_min'])}; touching {_mu_text(touching['mu_min'])}"
+            f"  {links or 'no contact'}"
+        )
+    mus = [rel["force_closure"]["pressed"]["mu_min"] for _, rel in releases]
+    finite = sorted(m for m in mus if m is not None)
+    print(
+        f"  force closure of the pressed contacts at their friction (mu), of {len(releases)}: "
+        f"wrench {tally['wrench']}, force only {tally['force_only']}, at the recorded normal "
+        f"forces {tally['at_recorded_normals']}; mu_min "
+        + (f"{finite[0]:.2f}-{finite[-1]:.2f}" if finite else "-")
+        + f" ({len(finite)} poses), none up to {MU_SEARCH_MAX:g}: {len(mus) - len(finite)}"
+    )
+
+
 def load_results(path: Path) -> list[dict[str, Any]]:
     """A --json file, plain or gzipped."""
     opener = gzip.open if path.suffix == ".gz" else open
@@ -485,6 +774,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--current-limit-mA", type=float, default=1500.0)
     parser.add_argument("--support-rolling-friction", type=float, default=None)
     parser.add_argument("--support-spinning-friction", type=float, default=None)
+    parser.add_argument(
+        "--pin-object",
+        action="store_true",
+        help="hold the object fixed in phase 1 and release it with the support (a diagnostic)",
+    )
     parser.add_argument(
         "--first-contact",
         action="store_true",
@@ -541,6 +835,7 @@ def main() -> None:
         current_limit_mA=args.current_limit_mA,
         support_rolling_friction=args.support_rolling_friction,
         support_spinning_friction=args.support_spinning_friction,
+        pin_object=args.pin_object,
     )
     known = {s.name for s in CANONICAL_SHAPES}
     unknown = [s for s in args.shapes if s not in known]
