@@ -179,11 +179,23 @@ def execute_on_twin(db: Path, *extra: str, timeout_s: float = 300.0) -> dict:
     return json.loads(done.stdout)
 
 
+def why_it_ended(stdout: bytes) -> str:
+    """An execution's outcome, phase and reason from its --json stdout (the end of stdout
+    when it is not one JSON object), for a failing test's message."""
+    text = stdout.decode(errors="replace")
+    try:
+        data = json.loads(text)
+        return f"{data['outcome']} in phase {data.get('phase')}: {data.get('reason')}"
+    except (ValueError, TypeError, KeyError):
+        return f"stdout ends {text[-400:]!r}"
+
+
 def _exit_report(proc: subprocess.Popen) -> str:
-    """The exit code and the end of stdout of a process that closed its stderr: with --json an
-    aborted execution states its reason on stdout only, so this is where the cause is."""
+    """The exit code of a process that closed its stderr and why it ended: with --json an
+    aborted execution states its phase and reason on stdout only, so this is where the cause
+    is."""
     try:
         out, _ = proc.communicate(timeout=10)
     except (subprocess.TimeoutExpired, ValueError):
         return f"; still running (pid {proc.pid})"
-    return f"; exit code {proc.returncode}, stdout ends {out[-400:].decode(errors='replace')!r}"
+    return f"; exit code {proc.returncode}, {why_it_ended(out)}"

@@ -8,10 +8,11 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
-from exec_rig import calibrate_emulator_hand, run_until, start_cell
+from exec_rig import calibrate_emulator_hand, run_until, start_cell, why_it_ended
 from make_db import bottom_grasp, make_db, top_grasp
 
 from planner.grasp_db import GraspDB
@@ -171,7 +172,7 @@ def test_ctrl_c_stops_smoothly_and_exits_130(cell, db, phase):
         out, _ = proc.communicate(timeout=60)
     finally:
         proc.kill()
-    assert proc.returncode == 130
+    assert proc.returncode == 130, why_it_ended(out)
     data = json.loads(out)
     assert data["outcome"] == "aborted" and data["phase"] == phase
     assert "Ctrl-C" in data["reason"]
@@ -210,6 +211,29 @@ def test_fri_silenced_during_the_lift_aborts_with_the_reason(cell, db):
     data = json.loads(out)
     assert data["outcome"] == "aborted" and data["phase"] == "lift"
     assert "LinkLost" in data["reason"] or "link" in data["reason"].lower()
+
+
+STALL_S = 0.15  # the executor not scheduled: what a loaded two-core machine does for a while
+
+
+def test_a_short_stall_of_the_executor_while_the_arm_moves_does_not_abort_the_run(cell, db):
+    """The rig's controller waits out a remote that is not scheduled for a while (as this
+    shared machine does to it) instead of leaving command mode, and the executor resumes the
+    motion where it was: a test of Ctrl-C or of a silenced link must not fail on the load."""
+    proc = _start(cell, db)
+    proc.stdin.write(b"yes\nyes\n")
+    proc.stdin.flush()
+    try:
+        run_until(proc, "phase transfer: start", 90)
+        os.kill(proc.pid, signal.SIGSTOP)
+        time.sleep(STALL_S)
+        os.kill(proc.pid, signal.SIGCONT)
+        out, err = proc.communicate(timeout=RUN_TIMEOUT_S)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, (why_it_ended(out), err.decode()[-300:])
+    data = json.loads(out)
+    assert data["outcome"] == "empty" and "verify" in data["phases"]
 
 
 def test_dry_run_plans_and_checks_without_moving(cell, db):
