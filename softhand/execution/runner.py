@@ -372,6 +372,10 @@ class Executor:
             ):
                 raise NotConfirmedError("the operator did not confirm the motion")
         with self._phase("open"):
+            # command mode first: entering it takes seconds without a word to the board, and
+            # the board's watchdog, once set, must keep hearing from this host
+            arm.start_command_mode(timeout_s=20.0)  # 100 PERFECT packets: slow when loaded
+            arm.reset_statistics()
             board.set_watchdog(s.watchdog_s)
             if board.params().control_mode != ControlMode.POSITION:
                 board.set_control_mode(ControlMode.POSITION)
@@ -384,8 +388,6 @@ class Executor:
                 if time.monotonic() > deadline:
                     raise RuntimeFailureError(f"the hand did not open within {OPEN_TIMEOUT_S} s")
                 time.sleep(POLL_S)
-            arm.start_command_mode(timeout_s=20.0)  # 100 PERFECT packets: slow when loaded
-            arm.reset_statistics()
         with self._phase("transfer"):
             self._move(motion.transfer.q)
         with self._phase("approach"):
@@ -507,9 +509,14 @@ class Executor:
 
     def _force(self, window_s: float) -> float | None:
         """Mean vertical external force (base z, N) over ``window_s`` from estExtTcpFT (None:
-        the controller sends no estimate)."""
+        the controller sends no estimate).
+
+        The board is polled meanwhile as in every other wait: its watchdog (0.5 s) must never
+        see this live host silent, or the board opens the hand with the object lifted.
+        """
         values = []
         end = time.monotonic() + window_s
+        next_board_s = time.monotonic() + POLL_S
         while True:
             st = self.arm.state()
             wrench = getattr(st, "external_wrench", None)
@@ -518,8 +525,12 @@ class Executor:
             # estExtTcpFT is in the TCP frame: the tool set on the controller, the palm frame P
             R = st.measured_pose[:3, :3] @ self.cell.hand_mount.T_flange_P()[:3, :3]
             values.append(float((R @ np.asarray(wrench[:3], dtype=float))[2]))
-            if time.monotonic() >= end:
+            now = time.monotonic()
+            if now >= end:
                 break
+            if now >= next_board_s:
+                self._poll()
+                next_board_s = now + POLL_S
             time.sleep(0.01)
         return float(np.mean(values))
 
