@@ -8,12 +8,11 @@ mark is removed when the model holds the object (docs/twin.md, "Canonical object
 
 from __future__ import annotations
 
-import importlib.util
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from canonical_bench import canonical_benchmark
 
 from descriptions.objects import load_object
 from planner.campaign_config import load_campaign
@@ -74,22 +73,10 @@ def test_power_poses_face_the_axis_from_5_mm_with_the_fingers_across(name):
             assert expected <= 30.0 + 1e-9
 
 
-def _benchmark():
-    """benchmarks/canonical_grasps.py as a module (benchmarks/ is not a package)."""
-    name = "canonical_grasps_benchmark"
-    if name not in sys.modules:  # its dataclasses look their module up there
-        path = Path(__file__).resolve().parents[2] / "benchmarks" / "canonical_grasps.py"
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
 @pytest.mark.parametrize("name", list(SHAPES))
 def test_rolls_and_heights_options_give_planner_canonicals_poses(name):
     """The roll map's poses are side_palm_pose's at the given rolls and heights, in order."""
-    bench = _benchmark()
+    bench = canonical_benchmark()
     shape = SHAPES[name]
     args = bench.build_parser().parse_args(
         ["--rolls", "-45", "135", "255", "--heights", "0.25", "0.5"]
@@ -112,7 +99,7 @@ def test_rolls_and_heights_options_give_planner_canonicals_poses(name):
 
 @pytest.mark.parametrize("name", list(SHAPES))
 def test_without_the_options_the_benchmark_runs_the_issues_poses(name):
-    bench = _benchmark()
+    bench = canonical_benchmark()
     shape = SHAPES[name]
     args = bench.build_parser().parse_args([])
     issue = power_poses(shape)
@@ -132,7 +119,7 @@ def test_without_the_options_the_benchmark_runs_the_issues_poses(name):
     "argv", [["--rolls", "nan"], ["--heights", "1.5"], ["--heights", "-0.1"], ["--rolls", "x"]]
 )
 def test_bad_rolls_or_heights_exit_2_before_simulating(monkeypatch, capsys, argv):
-    bench = _benchmark()
+    bench = canonical_benchmark()
     monkeypatch.setattr(sys, "argv", ["canonical_grasps.py", "--campaign-attempts", "0", *argv])
     with pytest.raises(SystemExit) as exit_info:
         bench.main()

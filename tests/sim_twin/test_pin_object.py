@@ -7,31 +7,16 @@ The force-closure check is tested on contact sets whose answer follows from stat
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pybullet as p
 import pytest
+from canonical_bench import canonical_benchmark
 
 from descriptions.objects import load_object
 from planner.campaign_config import load_campaign
 from planner.canonical import CANONICAL_SHAPES, side_palm_pose
 from sim_twin.hand_config import load_hand
 from sim_twin.trial import TrialFrame, TrialRunner
-
-
-def _benchmark():
-    """benchmarks/canonical_grasps.py as a module (benchmarks/ is not a package)."""
-    name = "canonical_grasps_benchmark"
-    if name not in sys.modules:  # its dataclasses look their module up there
-        path = Path(__file__).resolve().parents[2] / "benchmarks" / "canonical_grasps.py"
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +56,7 @@ def _finger_push_N(frames: list[TrialFrame]) -> float:
 
 @pytest.mark.slow
 def test_the_pin_holds_the_object_still_in_phase_1_and_lets_it_go_in_phase_2(ball100):
-    bench = _benchmark()
+    bench = canonical_benchmark()
     obj, T_O_P = ball100
     settings = load_campaign("paper").trial_settings
     hand = load_hand()
@@ -110,7 +95,7 @@ def test_the_pin_holds_the_object_still_in_phase_1_and_lets_it_go_in_phase_2(bal
 
 @pytest.mark.slow
 def test_without_the_option_the_benchmark_runs_the_plain_trial_to_the_last_bit(ball100):
-    bench = _benchmark()
+    bench = canonical_benchmark()
     obj, T_O_P = ball100
     settings = load_campaign("paper").trial_settings
     hand = load_hand()
@@ -140,7 +125,7 @@ def test_the_trials_release_removes_the_support_and_nothing_else(ball100):
 
 
 def test_the_pin_option_parses_and_is_off_by_default():
-    bench = _benchmark()
+    bench = canonical_benchmark()
     assert bench.build_parser().parse_args([]).pin_object is False
     assert bench.build_parser().parse_args(["--pin-object"]).pin_object is True
     assert bench.Experiment().pin_object is False
@@ -154,7 +139,7 @@ COM = np.zeros(3)
 
 
 def _feasible(points, pushes, mu, **kwargs):
-    bench = _benchmark()
+    bench = canonical_benchmark()
     points, pushes = np.array(points, float), np.array(pushes, float)
     pushes /= np.linalg.norm(pushes, axis=1, keepdims=True)
     mus = np.full(len(points), mu)
@@ -171,7 +156,7 @@ def test_a_contact_under_but_beside_the_centre_of_mass_balances_the_force_not_th
 
 
 def test_one_side_contact_never_holds_and_a_pinch_needs_friction():
-    bench = _benchmark()
+    bench = canonical_benchmark()
     side = [[R_M, 0, 0]], [[-1, 0, 0]]
     assert not _feasible(*side, 10.0)
     assert bench.minimum_mu(np.array(side[0]), np.array(side[1], float), COM, WEIGHT_1N) is None
