@@ -15,6 +15,8 @@ from softhand_common.errors import InputError, RuntimeFailureError
 
 DB_HELP = "grasp database (SQLite) written by `softhand plan`"
 Offset3 = tuple[float, float, float]
+DEFAULT_CANDIDATES = 3
+"""Grasps tried in ranking order without --grasp when the planner refuses the better ones."""
 TWIN_LOADED = ["--answer-timeout-ms", "250", "--lenient-quality", "--entry-cycles", "50"]
 """Twin-cell options for a loaded machine (those of the twin cell's own tests)."""
 TWIN_LOADED_LINK_TIMEOUT_S = 0.5
@@ -62,6 +64,15 @@ def execute(
         int | None,
         typer.Option(
             "--grasp", metavar="TRIAL_ID", help="stored grasp (default: the best executable)"
+        ),
+    ] = None,
+    candidates: Annotated[
+        int | None,
+        typer.Option(
+            "--candidates",
+            metavar="N",
+            help="without --grasp: plan up to N executable grasps in ranking order, until the "
+            f"planner accepts one (default {DEFAULT_CANDIDATES})",
         ),
     ] = None,
     db: Annotated[Path, typer.Option(help=DB_HELP)] = Path("grasps.sqlite"),
@@ -213,6 +224,12 @@ def execute(
         raise InputError("--hand-calibration: for the real cell (the twin has its own range)")
     if place and hold:
         raise InputError("choose --place or --hold, not both")
+    if candidates is not None:
+        if candidates < 1:
+            raise InputError(f"--candidates {candidates}: need at least 1 grasp")
+        if grasp is not None or replay is not None:
+            raise InputError("--candidates: only without --grasp and --replay")
+    max_candidates = candidates or DEFAULT_CANDIDATES
     speed = speed if speed is not None else (1.0 if backend == "twin" else 0.25)
     if not 0.0 < speed <= 1.0:
         raise InputError(f"--speed {speed}: need a value in (0, 1]")
@@ -232,10 +249,9 @@ def execute(
         typer.echo(f"execute: {message}", err=True)
 
     with GraspDB(db, create=False) as store:
-        chosen_by = "--grasp"
-        replay_commands = None
+        replay_commands, replay_chosen_by = None, "--grasp"
         if replay is not None:
-            replay_commands, grasp, chosen_by = _load_replay(
+            replay_commands, grasp, replay_chosen_by = _load_replay(
                 store, db, replay, object_name, grasp, list(arm_cfg.joint_names)
             )
         if grasp is None:
@@ -244,25 +260,35 @@ def execute(
             checks = check_grasps(
                 store, object_name, cell_cfg, arm_cfg, hand_sha256=hand_sha, mesh_sha256=mesh_sha
             )
-            best = next((c for c in checks if c.executable), None)
-            if best is None:
+            ranked = [c for c in checks if c.executable][:max_candidates]
+            if not ranked:
                 raise InputError(
                     f"{db}: no executable grasp of {object_name!r} in cell "
                     f"{cell_cfg.name} (see softhand grasps list {object_name} "
                     "--executable)"
                 )
-            grasp, chosen_by = best.trial_id, f"best executable (score {best.score:.2f})"
-            log(f"chose trial {grasp}: {chosen_by}")
-        loaded = load_grasp(
-            store,
-            grasp,
-            object_name,
-            current_hand_sha256=hand_sha,
-            current_mesh_sha256=mesh_sha,
-            twin=backend == "twin",
-            allow_unstable=allow_unstable,
-            hand_file=hand,
-        )
+            chosen_by = {c.trial_id: _ranked_chosen_by(k, c.score) for k, c in enumerate(ranked)}
+            trial_ids = [c.trial_id for c in ranked]
+            log(f"chose trial {trial_ids[0]}: {chosen_by[trial_ids[0]]}")
+            if len(trial_ids) > 1:
+                log(f"if the planner refuses it: trials {', '.join(map(str, trial_ids[1:]))}")
+        else:
+            trial_ids = [grasp]
+            chosen_by = {grasp: replay_chosen_by}
+        grasps = [
+            load_grasp(
+                store,
+                trial_id,
+                object_name,
+                current_hand_sha256=hand_sha,
+                current_mesh_sha256=mesh_sha,
+                twin=backend == "twin",
+                allow_unstable=allow_unstable,
+                hand_file=hand,
+            )
+            for trial_id in trial_ids
+        ]
+        loaded = grasps[0]
         overrides = dict(loaded.overrides)
         if object_offset is not None:
             overrides["object_offset"] = list(object_offset)
@@ -280,7 +306,6 @@ def execute(
 
         run = dict(
             store=store,
-            loaded=loaded,
             cell=cell,
             cell_cfg=cell_cfg,
             arm_cfg=arm_cfg,
@@ -311,6 +336,7 @@ def execute(
             _use_realtime_priority(realtime_priority, log)
         data, result = _run_once(
             **run,
+            grasps=grasps,
             backend=backend,
             fri_port=fri_port,
             twin_at=twin_at,
@@ -323,8 +349,10 @@ def execute(
         if dry_run and backend == "real" and result.outcome != "aborted":
             log("pre-flight passed on the real cell; replaying the whole run on a twin cell")
             try:
+                executed = next(g for g in grasps if g.trial.id == data["trial_id"])
                 replay, replay_result = _run_once(
                     **run,
+                    grasps=[executed],
                     backend="twin",
                     fri_port=0,
                     twin_at=None,
@@ -344,7 +372,7 @@ def execute(
         _echo_json(data)
     else:
         line = (
-            f"execution {data['execution_id']} of trial {loaded.trial.id} on the {backend}: "
+            f"execution {data['execution_id']} of trial {data['trial_id']} on the {backend}: "
             f"{result.outcome}"
         )
         if result.reason:
@@ -361,6 +389,16 @@ def execute(
         raise typer.Exit(result.exit_code)
 
 
+def _ranked_chosen_by(rank: int, score: float) -> str:
+    """``chosen_by`` of the executable grasp at ``rank`` (0: the best) of the ranking."""
+    if rank == 0:
+        return f"best executable (score {score:.2f})"
+    return (
+        f"executable number {rank + 1} (score {score:.2f}), the planner refused the "
+        f"{rank} ranked before it"
+    )
+
+
 def _use_realtime_priority(priority: int, log) -> None:
     """This thread (and the threads it starts) under SCHED_FIFO at the FRI loop's priority:
     they share the interpreter with the loop, and one preempted while holding it (by a twin
@@ -375,7 +413,7 @@ def _use_realtime_priority(priority: int, log) -> None:
 def _run_once(
     *,
     store,
-    loaded,
+    grasps,
     cell,
     cell_cfg,
     arm_cfg,
@@ -406,7 +444,12 @@ def _run_once(
     hand_calibration=None,
     realtime_priority=None,
 ):
-    """Open the links of one backend, run the executor, store the row; (JSON object, result)."""
+    """Open the links of one backend, run the executor, store the row; (JSON object, result).
+
+    ``grasps``: the grasp to plan, then those to plan in turn if the planner refuses it;
+    ``chosen_by`` says, per trial id, how each was chosen.
+    """
+    loaded = grasps[0]
     from arm_driver.client import Arm, ClientSettings
     from softhand.execution.backends import TwinCellProcess, query_status
     from softhand.execution.runner import Executor, ExecutorSettings, StopRequest
@@ -510,18 +553,24 @@ def _run_once(
             log=log,
             stop=stop,
             replay=replay,
+            fallbacks=grasps[1:],
         )
         previous = signal.signal(signal.SIGINT, stop)
         try:
             result = executor.run()
         finally:
             signal.signal(signal.SIGINT, previous)
+        executed = executor.grasp  # a fallback when the planner refused the ones before it
+        if executed.trial.id != loaded.trial.id:
+            store._write(
+                "UPDATE executions SET trial_id=? WHERE id=?", (executed.trial.id, execution_id)
+            )
         data: dict[str, Any] = {
             "execution_id": execution_id,
-            "trial_id": loaded.trial.id,
+            "trial_id": executed.trial.id,
             "backend": backend,
             "object": object_name,
-            "chosen_by": chosen_by,
+            "chosen_by": chosen_by[executed.trial.id],
             "outcome": result.outcome,
             "signals": result.signals,
             "phases": result.phases,
@@ -538,10 +587,11 @@ def _run_once(
                     "peak_joint_speed_rad_s",
                     "checks",
                     "failed_attempts",
+                    "refused_candidates",
                 )
             },
             "rrd": str(rrd_path),
-            "campaign_verdict": loaded.trial.verdict,
+            "campaign_verdict": executed.trial.verdict,
         }
         if result.outcome == "aborted":
             data["phase"], data["reason"] = result.phase, result.reason

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,6 +25,7 @@ from arm_driver.errors import ArmDriverError
 from arm_driver.states import Quality
 from arm_driver.wire import sequence_delta
 from descriptions.cell import CellConfig
+from planner.motion import GraspMotion
 from planner.motion_errors import MotionError
 from sim_twin.hand_config import HandConfig
 from softhand.execution import hand_model
@@ -112,9 +113,17 @@ class Executor:
         log: Callable[[str], None] = lambda s: None,
         stop: StopRequest | None = None,
         replay: ReplayCommands | None = None,
+        fallbacks: Sequence[LoadedGrasp] = (),
     ) -> None:
-        """``replay``: stream these stored commands instead of planning and closing anew."""
+        """``replay``: stream these stored commands instead of planning and closing anew.
+
+        ``fallbacks``: grasps of the same object, in order, to plan when the planner refuses
+        ``grasp`` (only in the plan phase, before anything moves); ``self.grasp`` becomes the
+        one planned. Empty for an operator's explicit choice, which is never swapped.
+        """
         self.grasp, self.cell, self.hand = grasp, cell, hand
+        self.fallbacks = list(fallbacks)
+        self.refused_candidates: list[dict[str, Any]] = []  # {trial_id, reason}, in order
         self.replay = replay
         self.commands: dict[str, Any] | None = None  # what was commanded (commands_record)
         self.T_B_O = T_B_O
@@ -285,21 +294,27 @@ class Executor:
                 raise PreflightError(f"the controller reports an FRI period of {period} s")
             cell = scaled_cell(self.cell, period, s.speed)
             kin = ArmKinematics(arm.config, cell.hand_mount.T_flange_P())
-            T_B_P = self.T_B_O @ np.asarray(self.grasp.trial.T_O_P, dtype=float)
             q_start = st.commanded_position_rad
             checker = CollisionChecker(arm.config, self._placed_cell(cell), self.grasp.object_name)
             try:
-                from softhand.execution.plan import plan_motion
-
                 if self.replay is not None:
                     motion = self.replay.motion(period)
                 else:
-                    motion = plan_motion(kin, cell, T_B_P, q_start, checker)
+                    motion = self._plan_first_accepted(kin, cell, q_start, checker)
             except BaseException as exc:
                 checker.close()
-                self.plan_summary = refused_plan_summary(exc)
+                self.plan_summary = {
+                    **refused_plan_summary(exc),
+                    "refused_candidates": self.refused_candidates,
+                }
                 raise
-            self.plan_summary = {**motion.summary(), "period_s": period, "speed": s.speed}
+            T_B_P = self.T_B_O @ np.asarray(self.grasp.trial.T_O_P, dtype=float)
+            self.plan_summary = {
+                **motion.summary(),
+                "period_s": period,
+                "speed": s.speed,
+                "refused_candidates": self.refused_candidates,
+            }
             self._check_stop()
         with self._phase("preflight"):
             try:
@@ -447,6 +462,49 @@ class Executor:
         with contextlib.suppress(ArmDriverError):
             arm.stop_command_mode(timeout_s=5.0)
         return verdict
+
+    def _plan_first_accepted(
+        self, kin: Any, cell: CellConfig, q_start: np.ndarray, checker: Any
+    ) -> GraspMotion:
+        """The motion of the first grasp, of ``self.grasp`` then the fallbacks, that the planner
+        accepts; ``self.grasp`` becomes that one.
+
+        Why here: a refusal is known only once the controller reports its start and period,
+        and nothing has moved yet, so trying the next grasp is as safe as the first try. Each
+        refusal is logged and kept in ``refused_candidates``. When every grasp is refused, the
+        first refusal (the best-ranked grasp's) is raised, its message ending with how many
+        were refused (unchanged when there was only one).
+        """
+        from softhand.execution.plan import plan_motion
+
+        candidates = [self.grasp, *self.fallbacks]
+        first: MotionError | None = None
+        for k, grasp in enumerate(candidates):
+            T_B_P = self.T_B_O @ np.asarray(grasp.trial.T_O_P, dtype=float)
+            try:
+                motion = plan_motion(kin, cell, T_B_P, q_start, checker)
+            except MotionError as exc:
+                reason = f"{type(exc).__name__}: {exc}"
+                self.refused_candidates.append({"trial_id": grasp.trial.id, "reason": reason})
+                first = first or exc
+                if k + 1 < len(candidates):
+                    self.log(
+                        f"trial {grasp.trial.id} refused by the planner: {reason}; trying "
+                        f"trial {candidates[k + 1].trial.id}"
+                    )
+                    self._check_stop()
+                continue
+            self.grasp = grasp
+            return motion
+        assert first is not None
+        self.grasp = candidates[0]
+        if len(candidates) > 1:
+            trials = ", ".join(str(g.trial.id) for g in candidates)
+            first.args = (
+                f"{first} [all {len(candidates)} candidate grasps refused by the planner: "
+                f"trials {trials}; this is trial {candidates[0].trial.id}'s reason]",
+            )
+        raise first
 
     def _placed_cell(self, cell: CellConfig) -> CellConfig:
         """The cell with the object where the executor believes it is (for the checks)."""

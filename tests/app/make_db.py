@@ -25,6 +25,22 @@ def bottom_grasp() -> np.ndarray:
     return T
 
 
+def turned_top_grasp(axis_x_m: float = 0.02, axis_y_m: float = 0.05) -> np.ndarray:
+    """Palm down 5 mm above the cup's rim, turned half a turn about the cup's axis, which
+    passes through P (``axis_x_m``, ``axis_y_m``): the lab cell's table checks allow it, but
+    on the rig's controller (2 ms, from home) the planner refuses it (the forearm in the
+    coupler at every near pre-grasp configuration, approach lines that would crawl at the
+    others); docs/execution.md measured such grasps refused on the twin too."""
+    from descriptions.objects import load_object
+
+    rim_m = float(load_object("cup", decompose_convex=False).mesh.bounds[1, 2])
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # palm down, then turned by pi about z_O
+    T[:3, 3] = -T[:3, :3] @ np.array([axis_x_m, axis_y_m, 0.0])
+    T[2, 3] = rim_m + 0.005
+    return T
+
+
 def make_db(
     path: Path, poses: list[tuple[np.ndarray, str]], hand_sha: str | None = None
 ) -> list[int]:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 from exec_rig import calibrate_emulator_hand, run_until, start_cell, why_it_ended
-from make_db import bottom_grasp, make_db, top_grasp
+from make_db import bottom_grasp, make_db, top_grasp, turned_top_grasp
 
 from planner.grasp_db import GraspDB
 
@@ -282,3 +282,72 @@ def test_a_refused_plan_lists_every_attempt_in_the_reason_and_the_json(cell, tmp
     assert all(cause in data["reason"] for cause in causes)
     (row,) = _rows(path)
     assert row["reason"] == data["reason"] and row["phase"] == "plan"
+
+
+def test_without_grasp_a_refused_best_grasp_falls_back_to_the_next_one(cell, tmp_path):
+    path = tmp_path / "fallback.sqlite"
+    make_db(path, [(turned_top_grasp(), "stable"), (top_grasp(), "stable")])
+    done = _execute(cell, path, "--json")
+    err = done.stderr.decode()
+    assert done.returncode == 0, err[-800:]
+    data = json.loads(done.stdout)
+    assert data["trial_id"] == 2 and data["outcome"] != "aborted"
+    assert "verify" in data["phases"]  # it moved: approach, close, lift and verify ran
+    (refused,) = data["plan"]["refused_candidates"]
+    assert refused["trial_id"] == 1 and "attempts:" in refused["reason"]
+    assert f"trial 1 refused by the planner: {refused['reason']}; trying trial 2" in err
+    assert data["chosen_by"].startswith("executable number 2 ")
+    # the operator confirmed the motion of the grasp finally planned, and only of that one
+    assert "grasp of trial 2 " in err and "grasp of trial 1 " not in err
+    (row,) = _rows(path)
+    assert row["trial_id"] == 2 and row["outcome"] == data["outcome"]
+    with GraspDB(path, create=False) as store:
+        stored = store._conn.execute("SELECT result_json FROM executions").fetchone()[0]
+    assert json.loads(stored)["plan"]["refused_candidates"] == [refused]
+
+
+def _aborted_in_plan(done) -> dict:
+    assert done.returncode == 1, done.stderr.decode()[-800:]
+    data = json.loads(done.stdout)
+    assert data["outcome"] == "aborted" and data["phase"] == "plan"
+    assert set(data["phases"]) == {"plan"}  # nothing moved
+    return data
+
+
+@pytest.mark.parametrize("choice", [["--grasp", "1"], ["--candidates", "1"]])
+def test_an_explicit_grasp_or_one_candidate_is_refused_without_fallback(cell, tmp_path, choice):
+    path = tmp_path / "fallback.sqlite"
+    make_db(path, [(turned_top_grasp(), "stable"), (top_grasp(), "stable")])
+    done = _execute(cell, path, "--json", *choice, stdin="")
+    data = _aborted_in_plan(done)
+    assert data["trial_id"] == 1 and "trying trial" not in done.stderr.decode()
+    assert data["plan"]["refused_candidates"] == [{"trial_id": 1, "reason": data["reason"]}]
+    assert data["reason"].endswith(")")  # the planner's own summary, nothing appended
+    (row,) = _rows(path)
+    assert row["trial_id"] == 1 and row["phase"] == "plan"
+
+
+def test_when_every_candidate_is_refused_the_best_ones_reason_is_given_with_the_count(
+    cell, tmp_path
+):
+    path = tmp_path / "refused.sqlite"
+    make_db(path, [(turned_top_grasp(), "stable"), (turned_top_grasp(0.0, 0.03), "stable")])
+    data = _aborted_in_plan(_execute(cell, path, "--json", stdin=""))
+    first, second = data["plan"]["refused_candidates"]
+    assert (first["trial_id"], second["trial_id"]) == (1, 2)
+    assert data["trial_id"] == 1
+    assert data["reason"].startswith(first["reason"])
+    assert data["reason"].endswith("[all 2 candidate grasps refused by the planner: trials 1, 2; "
+                                   "this is trial 1's reason]")  # fmt: skip
+    (row,) = _rows(path)
+    assert row["trial_id"] == 1 and row["reason"] == data["reason"]
+
+
+def test_bad_candidates_values_exit_2_before_touching_the_cell(cell, db):
+    for extra in (["--candidates", "0"], ["--candidates", "-2"], ["--candidates", "two"],
+                  ["--candidates", "2", "--grasp", "1"]):  # fmt: skip
+        done = _execute(cell, db, *extra, stdin="")
+        assert done.returncode == 2, (extra, done.stderr.decode()[-400:])
+        assert "--candidates" in done.stderr.decode()
+        assert "phase plan" not in done.stderr.decode()
+    assert _rows(db) == []
