@@ -980,12 +980,17 @@ class GraspDB:
         fri_perfect_share: float | None,
         result: dict[str, Any],
         calibration: str | None = None,
+        trial_id: int | None = None,
     ) -> None:
-        """The outcome of an execution, with what decided it (one commit)."""
+        """The outcome of an execution, with what decided it (one commit).
+
+        ``trial_id``: the grasp executed, when the planner refused the one the row was opened
+        with and a later candidate was run (``softhand execute --candidates``).
+        """
         self._write(
             "UPDATE executions SET outcome=?, phase=?, reason=?, signals_json=?, phases_json=?, "
             "fri_perfect_share=?, result_json=?, calibration=COALESCE(?, calibration), "
-            "finished_at=? WHERE id=?",
+            "trial_id=COALESCE(?, trial_id), finished_at=? WHERE id=?",
             (
                 outcome,
                 phase,
@@ -995,6 +1000,7 @@ class GraspDB:
                 fri_perfect_share,
                 canonical_json(result),
                 calibration,
+                trial_id,
                 time.time(),
                 execution_id,
             ),

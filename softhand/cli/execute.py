@@ -561,10 +561,6 @@ def _run_once(
         finally:
             signal.signal(signal.SIGINT, previous)
         executed = executor.grasp  # a fallback when the planner refused the ones before it
-        if executed.trial.id != loaded.trial.id:
-            store._write(
-                "UPDATE executions SET trial_id=? WHERE id=?", (executed.trial.id, execution_id)
-            )
         data: dict[str, Any] = {
             "execution_id": execution_id,
             "trial_id": executed.trial.id,
@@ -607,6 +603,7 @@ def _run_once(
             fri_perfect_share=result.fri_perfect_share,
             result=data,
             calibration=result.hand_range.get("source"),
+            trial_id=executed.trial.id,
         )
         if executor.commands is not None:
             store.set_execution_commands(execution_id, executor.commands)
