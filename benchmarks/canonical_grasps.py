@@ -4,7 +4,7 @@ Run: .venv/bin/python benchmarks/canonical_grasps.py [--shapes ball65 ball100 bo
      [--campaign-attempts 400] [--hand softhand] [--json out.json]
      [--actuation torque|position [--position-ramp-s S] [--current-limit-mA I]]
      [--support-rolling-friction R] [--support-spinning-friction S] [--first-contact]
-     [--rolls DEG [DEG ...]] [--heights FRAC [FRAC ...]] [--pin-object]
+     [--rolls DEG [DEG ...]] [--heights FRAC [FRAC ...]] [--pin-object] [--standoff-mm MM]
      .venv/bin/python benchmarks/canonical_grasps.py --report out.json[.gz]
 
 Generates the four canonical shapes (planner.canonical) as mesh files in a temporary folder,
@@ -16,6 +16,8 @@ and the contacts per finger at the end of each power-pose trial. It asserts noth
 normal, 0: fingers across the axis, thumb up) and heights (fractions of the shape's height) with
 the same geometry (``planner.canonical.side_palm_pose``): a map of where the twin holds a shape.
 Either one alone keeps the issue's other set (for a sphere: the equator, every 45 degrees).
+``--standoff-mm`` moves the power poses' palm along its normal: its origin that far outside the
+side (default 5, the issue's and the paper's); the campaign's poses keep their own.
 
 Experiments of issue 13 (docs/twin.md), none of them the model's default:
 ``--actuation position`` closes the hand as the real firmware does in position mode: the
@@ -31,8 +33,9 @@ trial setup, not of the hand.
 
 The --json file holds one object per shape: ``name``, ``mass_kg``, ``power`` (a list of
 ``label``, ``height_fraction``, ``roll_deg`` (the pose's height fraction and roll in degrees,
-as given), ``verdict``, ``reason``, ``closure_index_pct``, ``contacts`` (finger -> contact
-points), ``cpu_s``), ``power_stable``, ``power_attempts``, ``campaign_stable``,
+as given), ``standoff_mm`` (the palm origin's distance outside the side, mm), ``verdict``,
+``reason``, ``closure_index_pct``, ``contacts`` (finger -> contact points), ``cpu_s``),
+``power_stable``, ``power_attempts``, ``campaign_stable``,
 ``campaign_feasible``, ``campaign_attempts`` and ``cpu_s`` (CPU seconds for the shape). With
 ``--actuation position`` each power row also has ``eta_end_Nm`` and ``eta_max_Nm`` (the synergy
 torque at the end and its peak, N m). Every shape also has ``campaign`` (one row per
@@ -95,6 +98,7 @@ from descriptions.objects import load_object
 from planner.campaign_config import load_campaign
 from planner.canonical import (
     CANONICAL_SHAPES,
+    STANDOFF_M,
     CanonicalShape,
     PowerPose,
     contacts_per_finger,
@@ -504,22 +508,27 @@ def selected_poses(
     shape: CanonicalShape,
     rolls_deg: list[float] | None = None,
     height_fractions: list[float] | None = None,
+    standoff_m: float = STANDOFF_M,
 ) -> list[PowerPose]:
     """The issue's power poses, or the same geometry at other rolls and heights (a roll map).
 
     Why: the issue's +-30 degrees may sit just outside a band the twin holds; ``--rolls`` and
     ``--heights`` replace its sets while ``side_palm_pose`` keeps the geometry. None keeps the
     issue's set (heights 1/3, 1/2, 2/3, the equator for a sphere), in ``power_poses``' order.
+    ``standoff_m`` puts the palm origin that far outside the side (the issue's 5 mm by default),
+    to see whether the contact set the hand closes to depends on it.
     """
     issue = power_poses(shape)
-    if rolls_deg is None and height_fractions is None:
+    if rolls_deg is None and height_fractions is None and standoff_m == STANDOFF_M:
         return issue
     if height_fractions is None:
         height_fractions = list(dict.fromkeys(pose.height_fraction for pose in issue))
     if rolls_deg is None:
         rolls_deg = list(dict.fromkeys(pose.roll_deg for pose in issue))
     return [
-        PowerPose(h, r, side_palm_pose(shape, h, r)) for h in height_fractions for r in rolls_deg
+        PowerPose(h, r, side_palm_pose(shape, h, r, standoff_m=standoff_m))
+        for h in height_fractions
+        for r in rolls_deg
     ]
 
 
@@ -531,6 +540,7 @@ def run_shape(
     first_contact: bool = False,
     rolls_deg: list[float] | None = None,
     height_fractions: list[float] | None = None,
+    standoff_m: float = STANDOFF_M,
 ) -> dict[str, Any]:
     """Power poses (the issue's, or ``selected_poses``') then the campaign's first stage."""
     experiment = experiment or Experiment()
@@ -542,7 +552,7 @@ def run_shape(
         obj = load_object(shape.write(Path(folder)), mass_kg=shape.mass_kg, cache=Path(folder))
         rows = []
         with ExperimentRunner(hand, obj, paper.trial_settings, experiment) as runner:
-            for pose in selected_poses(shape, rolls_deg, height_fractions):
+            for pose in selected_poses(shape, rolls_deg, height_fractions, standoff_m):
                 t0 = time.process_time()
                 first = None
                 if first_contact:
@@ -553,6 +563,7 @@ def run_shape(
                     "label": pose.label,
                     "height_fraction": pose.height_fraction,
                     "roll_deg": pose.roll_deg,
+                    "standoff_mm": standoff_m * 1000.0,
                     "verdict": out.verdict.value,
                     "reason": out.reason,
                     "closure_index_pct": out.closure_index_pct,
@@ -762,6 +773,11 @@ def load_results(path: Path) -> list[dict[str, Any]]:
         return json.load(stream)
 
 
+def standoff_mm_to_m(standoff_mm: float) -> float:
+    """The option's millimetres in metres; the default 5 gives ``STANDOFF_M`` itself."""
+    return STANDOFF_M if standoff_mm == STANDOFF_M * 1000.0 else standoff_mm / 1000.0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line (its own function so that tests can parse without simulating)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -800,6 +816,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FRAC",
         help="power-pose heights (fractions of the shape's height), instead of the issue's",
     )
+    parser.add_argument(
+        "--standoff-mm",
+        type=float,
+        default=STANDOFF_M * 1000.0,
+        metavar="MM",
+        help="power poses: palm origin this far outside the side, mm (default 5, the issue's)",
+    )
     parser.add_argument("--report", type=Path, default=None, help="summarise this --json file")
     return parser
 
@@ -827,6 +850,8 @@ def main() -> None:
         parser.error(f"--rolls: must be finite degrees, got {args.rolls}")
     if args.heights is not None and not all(np.isfinite(h) and 0 <= h <= 1 for h in args.heights):
         parser.error(f"--heights: must be fractions in [0, 1], got {args.heights}")
+    if not (np.isfinite(args.standoff_mm) and 0 <= args.standoff_mm < 100):
+        parser.error(f"--standoff-mm: must be finite, >= 0 and < 100, got {args.standoff_mm}")
     if not (np.isfinite(args.current_limit_mA) and args.current_limit_mA > 0):
         parser.error(f"--current-limit-mA: must be finite and > 0, got {args.current_limit_mA}")
     experiment = Experiment(
@@ -851,6 +876,7 @@ def main() -> None:
             first_contact=args.first_contact,
             rolls_deg=args.rolls,
             height_fractions=args.heights,
+            standoff_m=standoff_mm_to_m(args.standoff_mm),
         )
         print_shape(result)
         results.append(result)
