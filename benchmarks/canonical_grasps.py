@@ -667,7 +667,9 @@ def print_report(results: list[dict[str, Any]]) -> None:
         cis = [r["closure_index_pct"] for r in power if r["closure_index_pct"] is not None]
         ci = f"{min(cis):.1f}-{max(cis):.1f} %" if cis else "-"
         ends = {k: sum(r["contacts"][k] > 0 for r in power) for k in FINGER_KEYS}
-        print(f"\n{result['name']} ({result['mass_kg']} kg), CPU {result['cpu_s']:.0f} s")
+        standoffs = sorted({r["standoff_mm"] for r in power if "standoff_mm" in r})
+        standoff = f", standoff {'/'.join(f'{v:g}' for v in standoffs)} mm" if standoffs else ""
+        print(f"\n{result['name']} ({result['mass_kg']} kg), CPU {result['cpu_s']:.0f} s{standoff}")
         print(
             f"  power poses: {result['power_stable']}/{result['power_attempts']} stable, "
             f"closure index {ci}; poses with a contact at the end per T/I/M/R/L/palm: "

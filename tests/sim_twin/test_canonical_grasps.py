@@ -115,8 +115,48 @@ def test_without_the_options_the_benchmark_runs_the_issues_poses(name):
     assert [p.roll_deg for p in only_heights] == list(dict.fromkeys(p.roll_deg for p in issue))
 
 
+@pytest.mark.parametrize("name", list(SHAPES))
+def test_standoff_option_moves_the_palm_along_its_normal_and_defaults_to_the_issues(name):
+    """--standoff-mm slides each power pose's palm out along its normal; 5 mm is the issue's."""
+    bench = canonical_benchmark()
+    shape = SHAPES[name]
+    default = bench.build_parser().parse_args([])
+    assert bench.standoff_mm_to_m(default.standoff_mm) == 0.005
+    unchanged = bench.selected_poses(
+        shape, default.rolls, default.heights, bench.standoff_mm_to_m(default.standoff_mm)
+    )
+    issue = power_poses(shape)
+    assert all(np.array_equal(a.T_O_P, b.T_O_P) for a, b in zip(unchanged, issue, strict=True))
+    for standoff_mm in (0.0, 2.0, 15.0, 30.0):
+        args = bench.build_parser().parse_args(["--standoff-mm", str(standoff_mm)])
+        moved = bench.selected_poses(
+            shape, args.rolls, args.heights, bench.standoff_mm_to_m(args.standoff_mm)
+        )
+        assert [p.label for p in moved] == [p.label for p in issue]
+        for near, far in zip(issue, moved, strict=True):
+            assert np.array_equal(far.T_O_P[:3, :3], near.T_O_P[:3, :3])  # same orientation
+            step_m = far.T_O_P[:3, 3] - near.T_O_P[:3, 3]
+            # Against the palm normal (+z of P faces the axis), by the difference.
+            palm_z = near.T_O_P[:3, 2]
+            assert np.allclose(step_m, -palm_z * (standoff_mm - 5.0) / 1000.0, atol=1e-12)
+            origin = far.T_O_P[:3, 3]
+            assert np.hypot(origin[0], origin[1]) == pytest.approx(
+                shape.size_m[0] / 2 + standoff_mm / 1000.0, abs=1e-12
+            )
+
+
 @pytest.mark.parametrize(
-    "argv", [["--rolls", "nan"], ["--heights", "1.5"], ["--heights", "-0.1"], ["--rolls", "x"]]
+    "argv",
+    [
+        ["--rolls", "nan"],
+        ["--heights", "1.5"],
+        ["--heights", "-0.1"],
+        ["--rolls", "x"],
+        ["--standoff-mm", "nan"],
+        ["--standoff-mm", "-0.5"],
+        ["--standoff-mm", "100"],
+        ["--standoff-mm", "inf"],
+    ],
 )
 def test_bad_rolls_or_heights_exit_2_before_simulating(monkeypatch, capsys, argv):
     bench = canonical_benchmark()
