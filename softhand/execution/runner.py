@@ -25,6 +25,8 @@ from arm_driver.errors import ArmDriverError
 from arm_driver.states import Quality
 from arm_driver.wire import sequence_delta
 from descriptions.cell import CellConfig
+from planner.collision import CollisionChecker
+from planner.ik import ArmKinematics
 from planner.motion import GraspMotion
 from planner.motion_errors import MotionError
 from sim_twin.hand_config import HandConfig
@@ -285,9 +287,6 @@ class Executor:
     def _run(self) -> Verdict:
         arm, board, s = self.arm, self.board, self.settings
         with self._phase("plan"):
-            from planner.collision import CollisionChecker
-            from planner.ik import ArmKinematics
-
             st = arm.wait_for_monitor(timeout_s=10.0)
             period = st.period_s  # as the controller reports it, never the cell file's
             if not period > 0:
@@ -464,7 +463,11 @@ class Executor:
         return verdict
 
     def _plan_first_accepted(
-        self, kin: Any, cell: CellConfig, q_start: np.ndarray, checker: Any
+        self,
+        kin: ArmKinematics,
+        cell: CellConfig,
+        q_start: np.ndarray,
+        checker: CollisionChecker,
     ) -> GraspMotion:
         """The motion of the first grasp, of ``self.grasp`` then the fallbacks, that the planner
         accepts; ``self.grasp`` becomes that one.
