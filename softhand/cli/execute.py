@@ -451,7 +451,8 @@ def _run_once(
     loaded = grasps[0]
     from arm_driver.client import Arm, ClientSettings
     from softhand.execution.backends import TwinCellProcess, query_status
-    from softhand.execution.runner import Executor, ExecutorSettings, StopRequest
+    from softhand.execution.runner import Executor, ExecutorSettings
+    from softhand.stop_signals import StopRequest
     from softhand_hw.client import SoftHandClient
 
     fields = {}
@@ -554,7 +555,7 @@ def _run_once(
             replay=replay,
             fallbacks=grasps[1:],
         )
-        with stop.handling():  # Ctrl-C and SIGTERM: runner.StopRequest
+        with stop.handling():  # Ctrl-C and SIGTERM: softhand.stop_signals
             result = executor.run()
         executed = executor.grasp  # a fallback when the planner refused the ones before it
         data: dict[str, Any] = {

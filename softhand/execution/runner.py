@@ -15,7 +15,7 @@ from __future__ import annotations
 import contextlib
 import signal
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -41,6 +41,7 @@ from softhand.execution.plan import (
 )
 from softhand.execution.replay import ReplayCommands, commands_record
 from softhand.execution.verifier import LiftSignals, Verdict, verify
+from softhand.stop_signals import StopRequest
 from softhand_common.errors import RuntimeFailureError
 from softhand_hw.client import SoftHandClient
 from softhand_hw.errors import HandError
@@ -59,60 +60,17 @@ class NotConfirmedError(Exception):
     """The operator did not type ``yes``."""
 
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-"""What stops a run: Ctrl-C, or SIGTERM (``kill``, a service manager, a CI timeout)."""
+def stop_reason(stop: StopRequest) -> str:
+    """Why the run stopped, in the operator's words for the signal(s).
 
-
-class StopRequest:
-    """The handler of SIGINT and SIGTERM: ``count`` is 1 after the first, 2 after the second.
-
-    The first stops the run as a fault does (brake, hand left holding); the second, of
-    either signal, raises ``KeyboardInterrupt`` and the FRI link is dropped at once; later
-    ones are only counted. The first decides the reason and the exit code (128 + its number:
-    130 or 143).
+    The first signal stops the run as a fault does (brake, hand left holding); the second, of
+    either kind, drops the FRI link at once (``StopRequest`` raises ``KeyboardInterrupt``).
     """
-
-    def __init__(self) -> None:
-        self.count = 0
-        self.first: int | None = None  # the first signal's number
-        self.second: int | None = None
-
-    def __call__(self, signum: int = signal.SIGINT, frame: object = None) -> None:
-        self.count += 1
-        if self.first is None:
-            self.first = signum
-        elif self.second is None:
-            self.second = signum
-        if self.count == 2:  # later ones would interrupt the link's drop, watchdog frame too
-            raise KeyboardInterrupt
-
-    @contextlib.contextmanager
-    def handling(self) -> Iterator[StopRequest]:
-        """Within the block this is the handler of both signals; the previous ones after."""
-        previous = {s: signal.signal(s, self) for s in STOP_SIGNALS}
-        try:
-            yield self
-        finally:
-            for s, handler in previous.items():
-                signal.signal(s, handler)
-
-    def exit_code(self) -> int:
-        return 128 + int(self.first if self.first is not None else signal.SIGINT)
-
-    def reason(self) -> str:
-        """Why the run stopped, in the operator's words for the signal(s)."""
-        if self.count < 2:
-            if self.first == signal.SIGTERM:
-                return "terminated (SIGTERM)"
-            return "interrupted by the operator (Ctrl-C)"
-        if self.first == self.second == signal.SIGINT:
-            return "interrupted twice: FRI link dropped at once"
-        first, second = (_signal_word(s) for s in (self.first, self.second))
-        return f"interrupted twice ({first}, then {second}): FRI link dropped at once"
-
-
-def _signal_word(signum: int | None) -> str:
-    return "SIGTERM" if signum == signal.SIGTERM else "Ctrl-C"
+    if stop.count < 2:
+        return "terminated (SIGTERM)" if stop.terminated else "interrupted by the operator (Ctrl-C)"
+    if stop.first == stop.second == signal.SIGINT:
+        return "interrupted twice: FRI link dropped at once"
+    return f"interrupted twice ({stop.signals()}): FRI link dropped at once"
 
 
 @dataclass
@@ -293,7 +251,7 @@ class Executor:
                 if self.settings.dry_run:
                     outcome, reason = "unknown", "dry run: planned and checked, nothing moved"
             except InterruptedByOperatorError:
-                reason, exit_code = self.stop.reason(), self.stop.exit_code()
+                reason, exit_code = stop_reason(self.stop), self.stop.exit_code()
                 self._brake()
             except NotConfirmedError as exc:
                 reason = str(exc)
@@ -309,7 +267,7 @@ class Executor:
                 self._brake()
         except KeyboardInterrupt:  # the second signal, also while the first one's brake waits
             self._drop_link()
-            reason, exit_code = self.stop.reason(), self.stop.exit_code()
+            reason, exit_code = stop_reason(self.stop), self.stop.exit_code()
         finally:
             if self.phase is not None and self.phases.get(self.phase, {}).get("end_s") is None:
                 self.phases[self.phase]["end_s"] = round(self._now(), 4)
