@@ -21,32 +21,40 @@ from planner.campaign_errors import CampaignError, ExecutorError
 from planner.campaign_tasks import TaskResult, TrialSpec, TrialTask
 from planner.campaign_worker import close_runners, run_task
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+"""Ctrl-C and SIGTERM: the main process decides what they do; a worker ignores them."""
 
-def _ignore_sigint() -> None:
-    # Ctrl-C in a terminal reaches the whole process group: the main process decides when to
-    # stop, and workers finish the trial they run. A killed main process takes them along.
+
+def _ignore_stop_signals() -> None:
+    # Ctrl-C in a terminal reaches the whole process group, and so does the SIGTERM of a
+    # batch-system timeout or a service manager: the main process decides when to stop, and
+    # workers finish the trial they run. A killed main process takes them along.
     from planner.worker_life import exit_with_parent
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for s in STOP_SIGNALS:
+        signal.signal(s, signal.SIG_IGN)
     exit_with_parent()
 
 
 @contextlib.contextmanager
-def _sigint_ignored_while_spawning() -> Iterator[None]:
-    """Ignore SIGINT here for a moment, so that a worker started now inherits it ignored.
+def _stop_signals_ignored_while_spawning() -> Iterator[None]:
+    """Ignore SIGINT and SIGTERM here for a moment, so that a worker started now inherits them
+    ignored.
 
-    A spawned worker imports for a second or more before the pool's initializer runs; a Ctrl-C
-    in that window would kill it with KeyboardInterrupt and break the pool. A signal that is
-    ignored stays ignored across exec, and Python then installs no KeyboardInterrupt handler.
+    A spawned worker imports for a second or more before the pool's initializer runs; a signal
+    in that window would kill it and break the pool. A signal that is ignored stays ignored
+    across exec, and Python then installs no KeyboardInterrupt handler. One sent to this
+    process while the worker starts (the fork and exec, milliseconds) is lost.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    previous = {s: signal.signal(s, signal.SIG_IGN) for s in STOP_SIGNALS}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 class TrialExecutor(Protocol):
@@ -121,13 +129,13 @@ class LocalPoolExecutor:
         self._pool = ProcessPoolExecutor(
             max_workers=workers,
             mp_context=multiprocessing.get_context(start_method),
-            initializer=_ignore_sigint,
+            initializer=_ignore_stop_signals,
         )
 
     def submit(self, spec: TrialSpec, task: TrialTask) -> Future:
         if self._started < self.slots:  # the pool starts a worker for each of the first tasks
             self._started += 1
-            with _sigint_ignored_while_spawning():
+            with _stop_signals_ignored_while_spawning():
                 return self._pool.submit(run_task, spec, task)
         return self._pool.submit(run_task, spec, task)
 
@@ -139,6 +147,7 @@ class LocalPoolExecutor:
         try:
             return future.result()
         except BrokenProcessPool as exc:
+            self.abort()  # the others ignore the SIGTERM the pool sends them when it breaks
             raise CampaignError(f"a worker process died ({exc})") from None
 
     def cancel(self, futures: list[Any]) -> list[Any]:
@@ -149,12 +158,13 @@ class LocalPoolExecutor:
             self._pool.shutdown(wait=True, cancel_futures=True)
 
     def abort(self) -> None:
-        """Stop at once (a second Ctrl-C): running trials are lost, stored ones are kept."""
+        """Stop at once (a second Ctrl-C or SIGTERM): running trials are lost, stored ones are
+        kept. SIGKILL, as the workers ignore SIGTERM."""
         self._aborted = True
         processes = list((getattr(self._pool, "_processes", None) or {}).values())
         for process in processes:
             with contextlib.suppress(Exception):
-                process.terminate()
+                process.kill()
         self._pool.shutdown(wait=False, cancel_futures=True)
         for process in processes:
             with contextlib.suppress(Exception):

@@ -5,13 +5,17 @@ from __future__ import annotations
 import contextlib
 import json
 import shlex
+import signal
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from softhand_common.errors import InputError, RuntimeFailureError
+
+if TYPE_CHECKING:
+    from softhand.stop_signals import StopRequest
 
 DB_HELP = "grasp database file (SQLite)"
 DEFAULT_DB = "grasps.sqlite"
@@ -68,7 +72,7 @@ def plan(
         check_database_path,
     )
     from planner.report import campaign_reports, format_tables, report_json
-    from softhand.cli.progress import TerminalProgress, ctrl_c_stops
+    from softhand.cli.progress import TerminalProgress, signals_stop
 
     # Every input, the database file and the executor are checked before the first write:
     # a refused command leaves no campaign row, no points and no new file behind.
@@ -120,10 +124,9 @@ def plan(
                 f"resuming campaign {row.id}: {store.count_trials(row.id)} trials already stored"
             )
         progress.message(f"campaign {row.id} on {executor.describe()}, database {db}")
-        with ctrl_c_stops(StopFlag()) as stop:
-            stop.on_request = lambda: progress.message(
-                "stopping after the running trials (Ctrl-C again to abort at once)"
-            )
+        stop = StopFlag()
+        with signals_stop(stop) as signals:  # Ctrl-C and SIGTERM, as in softhand execute
+            stop.on_request = lambda: progress.message(_stopping_line(signals))
             try:
                 summary = run_campaign(
                     store,
@@ -135,14 +138,10 @@ def plan(
                     stop=stop,
                     first_stage_only=first_stage_only,
                 )
-            except KeyboardInterrupt:  # the second Ctrl-C: stop now, keep what is stored
+            except KeyboardInterrupt:  # the second signal: stop now, keep what is stored
                 executor.abort()
-                typer.echo(
-                    f"aborted: {store.count_trials(row.id)} trials stored in {db}; "
-                    f"run the same command again to resume",
-                    err=True,
-                )
-                raise typer.Exit(130) from None
+                typer.echo(_aborted_line(signals, store.count_trials(row.id), db), err=True)
+                raise typer.Exit(signals.exit_code()) from None
         errors = store.count_errors(row.id)
         reports = [
             r for r in campaign_reports(store, inputs.object_record.name) if r.campaign.id == row.id
@@ -164,22 +163,46 @@ def plan(
             ]
             typer.echo(where_it_went(db, row.id, inputs.object_record.name, inputs.name, again))
         if summary.interrupted:
-            again = (
-                shlex.join(["softhand", *sys.argv[1:]])
-                if sys.argv[1:2] == ["plan"]
-                else ("the same softhand plan command")
-            )
+            why = "terminated (SIGTERM)" if signals.terminated else "interrupted"
             typer.echo(
-                f"interrupted: {summary.trials_total} trials stored in {db}; run {again} to resume",
+                f"{why}: {summary.trials_total} trials stored in {db}; "
+                f"run {_resume_command()} to resume",
                 err=True,
             )
-            raise typer.Exit(130)
+            raise typer.Exit(signals.exit_code())
         if errors:
             (first,) = store.trials(row.id, verdict="error")[:1]
             raise CampaignTrialsFailedError(
                 f"{db}: campaign {row.id} is not complete: {errors} trial(s) ended in error "
                 f"(trial {first.id}, {first.task_key}: {first.reason or 'no reason given'})"
             )
+
+
+def _resume_command() -> str:
+    """The command line that resumes this campaign, as the user typed it."""
+    if sys.argv[1:2] == ["plan"]:
+        return shlex.join(["softhand", *sys.argv[1:]])
+    return "the same softhand plan command"
+
+
+def _stopping_line(signals: StopRequest) -> str:
+    """What the first signal prints: the campaign stops after the running trials."""
+    if signals.terminated:
+        return (
+            "terminated (SIGTERM): stopping after the running trials "
+            "(SIGTERM or Ctrl-C again to abort at once)"
+        )
+    return "stopping after the running trials (Ctrl-C again to abort at once)"
+
+
+def _aborted_line(signals: StopRequest, stored: int, db: Path) -> str:
+    """What the second signal prints: stopped at once, the stored trials kept."""
+    if signals.first == signals.second == signal.SIGINT:
+        return f"aborted: {stored} trials stored in {db}; run the same command again to resume"
+    return (
+        f"aborted ({signals.signals()}): {stored} trials stored in {db}; "
+        f"run {_resume_command()} to resume"
+    )
 
 
 def _check_seed(seed: int, where: str) -> None:

@@ -1,43 +1,33 @@
-"""Terminal side of long commands: a progress bar (plain lines when piped) and Ctrl-C.
+"""Terminal side of long commands: a progress bar (plain lines when piped), Ctrl-C, SIGTERM.
 
 The planner reports progress through its ``Progress`` protocol and stops on a ``StopFlag``;
-this module is what a person at a terminal sees and how their Ctrl-C reaches the flag.
+this module is what a person at a terminal sees and how their Ctrl-C (or a batch system's
+SIGTERM) reaches the flag.
 """
 
 from __future__ import annotations
 
 import os
-import signal
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
 from planner.campaign import StopFlag
+from softhand.stop_signals import StopRequest
 
 
 @contextmanager
-def ctrl_c_stops(stop: StopFlag) -> Iterator[StopFlag]:
-    """First Ctrl-C requests a stop after the running work; the second raises KeyboardInterrupt.
+def signals_stop(flag: StopFlag) -> Iterator[StopRequest]:
+    """Ctrl-C or SIGTERM: the first sets ``flag`` (stop after the running work), the second, of
+    either kind, raises KeyboardInterrupt; ``softhand execute`` shares the handler.
 
-    Only the main thread can own SIGINT; elsewhere the flag works without the handler.
+    The request it yields says which signal came first (the message and the exit code).
     """
-    if threading.current_thread() is not threading.main_thread():
-        yield stop
-        return
-
-    def handler(signum: int, frame: Any) -> None:
-        if stop.requested:
-            raise KeyboardInterrupt
-        stop.request()
-
-    previous = signal.signal(signal.SIGINT, handler)
-    try:
-        yield stop
-    finally:
-        signal.signal(signal.SIGINT, previous)
+    request = StopRequest(on_first=lambda signum: flag.request())
+    with request.handling():
+        yield request
 
 
 class TerminalProgress:

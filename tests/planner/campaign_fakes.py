@@ -47,8 +47,14 @@ class FakeRunner:
     def run(self, T_O_P: np.ndarray) -> TrialOutcome:
         self.runs += 1
         sleep_s = float(os.environ.get("FAKE_TRIAL_SLEEP_S", self.options.get("sleep_s", 0.0)))
+        mark_dir = os.environ.get("FAKE_TRIAL_MARK_DIR")  # a file as each trial starts and ends
+        name = hashlib.sha256(np.round(np.asarray(T_O_P, dtype=float), 9).tobytes()).hexdigest()
+        if mark_dir:
+            Path(mark_dir, f"started-{name}").touch()
         if sleep_s:
             time.sleep(sleep_s)
+        if mark_dir:
+            Path(mark_dir, f"ended-{name}").touch()
         u, v, w = pose_uniforms(T_O_P)
         crash_below = self.options.get("crash_below")
         if crash_below is not None and u < crash_below:

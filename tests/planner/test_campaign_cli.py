@@ -1,10 +1,11 @@
 """``softhand plan / report / grasps list`` end to end on the cheap trial: JSON, resume after
-SIGKILL and Ctrl-C, identity rules, pictures, and exit codes for bad input."""
+SIGKILL, Ctrl-C and SIGTERM, identity rules, pictures, and exit codes for bad input."""
 
 from __future__ import annotations
 
 import json
 import os
+import shlex
 import signal
 import sqlite3
 import subprocess
@@ -263,6 +264,54 @@ def test_ctrl_c_stops_after_running_trials_and_says_how_to_resume(tmp_path, tiny
     assert resumed["trials_new"] == total - stored
 
 
+def marks(folder: Path, kind: str) -> set[str]:
+    return {p.name.split("-", 1)[1] for p in folder.glob(f"{kind}-*")}
+
+
+@pytest.mark.parametrize("to", ["group", "main"], ids=["killpg", "kill-pid"])
+def test_sigterm_stops_after_running_trials_and_prints_the_command_that_resumes(
+    tmp_path, tiny, fake_env, to
+):
+    """SIGTERM to the process group (a batch-system or ``timeout`` kill: the workers get it
+    too) or to the main process only (``kill PID``): the first Ctrl-C's smooth stop, exit 143."""
+    db, mark_dir = tmp_path / "g.sqlite", tmp_path / "marks"
+    mark_dir.mkdir()
+    total = expected_trial_count(tiny)
+    proc = start_plan(dict(fake_env, FAKE_TRIAL_MARK_DIR=str(mark_dir)), db, tiny, sleep_s=0.2)
+    try:
+        wait_for_rows(db, proc, 6)
+        if to == "group":
+            os.killpg(proc.pid, signal.SIGTERM)
+        else:
+            proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 143, err
+    assert "terminated (SIGTERM): stopping after the running trials" in err
+    assert "TABLE I" in out and "TABLE II" in out
+    (hint,) = [ln for ln in err.splitlines() if ln.endswith(" to resume")]
+    assert hint.startswith("terminated (SIGTERM): ") and f"stored in {db}; run " in hint
+    command = shlex.split(hint.split("; run ", 1)[1].removesuffix(" to resume"))
+    assert command[:3] == ["softhand", "plan", "cup"]
+    stored = check_rows_complete(db)
+    started, ended = marks(mark_dir, "started"), marks(mark_dir, "ended")
+    assert started == ended  # no trial cut off: the running ones finished...
+    assert stored == len(ended) < total  # ...and every finished one is in the database
+    before = db_rows(db)
+
+    again = subprocess.run(
+        [*FAKE_SOFTHAND, *command[1:]], env=fake_env, capture_output=True, text=True, timeout=120
+    )
+    assert again.returncode == 0, again.stderr
+    assert f"resuming campaign 1: {stored} trials already stored" in again.stderr
+    assert check_rows_complete(db) == total
+    after = db_rows(db)
+    assert all(after[k] == v for k, v in before.items())  # stored rows untouched
+
+
 def test_progress_is_plain_lines_when_piped(tmp_path, tiny, fake_env):
     proc = subprocess.run(
         [
@@ -453,6 +502,47 @@ def test_second_ctrl_c_aborts_at_once_keeping_what_is_stored(tmp_path, tiny, fak
     assert "aborted" in err and "resume" in err
     assert check_rows_complete(db) == 0
     deadline = time.monotonic() + 10  # its worker processes are gone too
+    while True:
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        assert time.monotonic() < deadline, "worker processes left behind"
+        time.sleep(0.1)
+
+
+@pytest.mark.parametrize(
+    ("first", "second", "code", "words"),
+    [
+        (signal.SIGTERM, signal.SIGTERM, 143, "SIGTERM, then SIGTERM"),
+        (signal.SIGTERM, signal.SIGINT, 143, "SIGTERM, then Ctrl-C"),
+        (signal.SIGINT, signal.SIGTERM, 130, "Ctrl-C, then SIGTERM"),
+    ],
+    ids=["term-term", "term-int", "int-term"],
+)
+def test_a_second_signal_of_either_kind_aborts_at_once(
+    tmp_path, tiny, fake_env, first, second, code, words
+):
+    db = tmp_path / "g.sqlite"
+    proc = start_plan(fake_env, db, tiny, sleep_s=60.0)  # trials far longer than the wait below
+    try:
+        deadline = time.monotonic() + 60
+        while "campaign 1 on" not in (proc.stderr.readline() or ""):
+            assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(1.0)  # the workers are inside their first trials
+        os.killpg(proc.pid, first)
+        time.sleep(0.3)
+        os.killpg(proc.pid, second)
+        _, err = proc.communicate(timeout=30)  # a wait for the running trials would take 60 s
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == code, err  # the first signal's code, as in softhand execute
+    assert f"aborted ({words}): 0 trials stored in {db}; run softhand plan cup" in err
+    assert err.rstrip().endswith(" to resume")
+    assert check_rows_complete(db) == 0
+    deadline = time.monotonic() + 10  # its worker processes are gone too (they ignore SIGTERM)
     while True:
         try:
             os.killpg(proc.pid, 0)
