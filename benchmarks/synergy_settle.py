@@ -69,8 +69,9 @@ STARTS = ("chosen", "open")
 OBJECTS = ("pinned", "free")
 LIMIT_EXCESS_TOLERANCE_RAD = 0.15
 """A joint farther than this outside its range counts as pushed past it in the summary. At the
-motor's 0.934 N m some free index and middle fingers rest up to 0.107 rad past their stops
-(this script's runs); a jammed finger against the pinned object goes 0.2 rad and more past."""
+motor's 0.934 N m some free index and middle fingers overshoot into their stops and stay up
+to 0.107 rad past them (this script's runs, docs/twin.md); a jammed finger against the pinned
+object goes 0.2 rad and more past."""
 
 
 def constant_torque(hand: HandConfig, eta_Nm: float) -> HandConfig:
