@@ -21,6 +21,7 @@ from planner.campaign_errors import CampaignError, ExecutorError
 from planner.campaign_tasks import TaskResult, TrialSpec, TrialTask
 from planner.campaign_worker import close_runners, run_task
 
+ABORT_CANCEL_WAIT_S = 0.5  # at most this long for the pool's thread to drop cancelled futures
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 """Ctrl-C and SIGTERM: the main process decides what they do; a worker ignores them."""
 
@@ -159,13 +160,28 @@ class LocalPoolExecutor:
 
     def abort(self) -> None:
         """Stop at once (a second Ctrl-C or SIGTERM): running trials are lost, stored ones are
-        kept. SIGKILL, as the workers ignore SIGTERM."""
+        kept. SIGKILL, as the workers ignore SIGTERM.
+
+        The pool is shut down first and its thread given a moment to drop the futures the
+        campaign cancelled: Python 3.11's pool thread, finding a worker dead, marks every
+        future it still holds failed and dies with InvalidStateError (a traceback on stderr)
+        on a cancelled one (CPython gh-107219).
+        """
         self._aborted = True
         processes = list((getattr(self._pool, "_processes", None) or {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        manager = getattr(self._pool, "_executor_manager_thread", None)
+        deadline = time.monotonic() + ABORT_CANCEL_WAIT_S
+        while (
+            manager is not None
+            and manager.is_alive()
+            and getattr(self._pool, "_cancel_pending_futures", False)
+            and time.monotonic() < deadline
+        ):
+            time.sleep(0.002)
         for process in processes:
             with contextlib.suppress(Exception):
                 process.kill()
-        self._pool.shutdown(wait=False, cancel_futures=True)
         for process in processes:
             with contextlib.suppress(Exception):
                 process.join(timeout=5)

@@ -254,3 +254,34 @@ def test_any_sequence_of_interruptions_resumes_to_the_reference(tmp_path_factory
         assert final.complete
         assert rows_by_key(db, cid) == reference
         assert db.count_trials(cid) == len(reference)
+
+
+def test_an_abort_after_cancelling_queued_trials_prints_no_thread_traceback(monkeypatch):
+    """A second Ctrl-C or SIGTERM: the campaign has cancelled its queued trials, then the abort
+    kills the workers. Python 3.11's pool thread then marks every pending future failed and
+    raised InvalidStateError on the cancelled ones (CPython gh-107219): a traceback on stderr
+    after the abort's own message."""
+    import threading
+    import time
+
+    seen: list[type] = []
+    monkeypatch.setattr(threading, "excepthook", lambda args: seen.append(args.exc_type))
+    pool = LocalPoolExecutor(1)
+    futures = [pool._pool.submit(time.sleep, 30) for _ in range(6)]  # 1 running, 1 in the queue
+    deadline = time.monotonic() + 30
+    while not futures[1].running():  # the worker runs the first, the second waits in its queue
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    assert len(pool.cancel(futures)) == 4  # the ones the pool's thread still holds as pending
+    manager = pool._pool._executor_manager_thread
+    shutdown = pool._pool.shutdown
+
+    def slow_shutdown(*args, **kwargs):  # a main thread that is slow to get there, as it may be
+        time.sleep(0.5)
+        return shutdown(*args, **kwargs)
+
+    monkeypatch.setattr(pool._pool, "shutdown", slow_shutdown)
+    pool.abort()
+    manager.join(timeout=10)
+    assert not manager.is_alive()
+    assert seen == []
