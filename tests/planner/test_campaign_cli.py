@@ -237,18 +237,25 @@ def test_sigkill_loses_no_finished_trial_and_resume_duplicates_none(
     assert all(after[k] == v for k, v in before.items())  # finished rows untouched
 
 
-def test_ctrl_c_stops_after_running_trials_and_says_how_to_resume(tmp_path, tiny, fake_env, capsys):
-    db = tmp_path / "g.sqlite"
-    total = expected_trial_count(tiny)
-    proc = start_plan(fake_env, db, tiny, sleep_s=0.1)
+def signalled_once_rows_stored(proc, db: Path, send) -> tuple[str, str]:
+    """Once 6 trials are stored, ``send()`` the signal and wait for the command's end (its
+    stdout and stderr); if it does not end within 60 s, SIGKILL to its group."""
     try:
         wait_for_rows(db, proc, 6)
-        os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does to the group
-        _, err = proc.communicate(timeout=60)
+        send()
+        return proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
+
+
+def test_ctrl_c_stops_after_running_trials_and_says_how_to_resume(tmp_path, tiny, fake_env, capsys):
+    db = tmp_path / "g.sqlite"
+    total = expected_trial_count(tiny)
+    proc = start_plan(fake_env, db, tiny, sleep_s=0.1)
+    # what a terminal's Ctrl-C does to the group
+    _, err = signalled_once_rows_stored(proc, db, lambda: os.killpg(proc.pid, signal.SIGINT))
     assert proc.returncode == 130, err
     assert "stopping after the running trials" in err
     assert "to resume" in err and "softhand plan cup" in err
@@ -278,17 +285,12 @@ def test_sigterm_stops_after_running_trials_and_prints_the_command_that_resumes(
     mark_dir.mkdir()
     total = expected_trial_count(tiny)
     proc = start_plan(dict(fake_env, FAKE_TRIAL_MARK_DIR=str(mark_dir)), db, tiny, sleep_s=0.2)
-    try:
-        wait_for_rows(db, proc, 6)
-        if to == "group":
-            os.killpg(proc.pid, signal.SIGTERM)
-        else:
-            proc.send_signal(signal.SIGTERM)
-        out, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
+    send = (
+        (lambda: os.killpg(proc.pid, signal.SIGTERM))
+        if to == "group"
+        else (lambda: proc.send_signal(signal.SIGTERM))
+    )
+    out, err = signalled_once_rows_stored(proc, db, send)
     assert proc.returncode == 143, err
     assert "terminated (SIGTERM): stopping after the running trials" in err
     assert "TABLE I" in out and "TABLE II" in out
@@ -482,47 +484,21 @@ def test_sphere_baseline_runs_its_grid_once_with_no_clouds(tmp_path, tiny, fake_
     assert paper["strategy"] == "surface" and paper["campaign_id"] != camp["campaign_id"]
 
 
-def test_second_ctrl_c_aborts_at_once_keeping_what_is_stored(tmp_path, tiny, fake_env):
-    db = tmp_path / "g.sqlite"
-    proc = start_plan(fake_env, db, tiny, sleep_s=60.0)  # trials far longer than the wait below
-    try:
-        deadline = time.monotonic() + 60
-        while "campaign 1 on" not in (proc.stderr.readline() or ""):
-            assert proc.poll() is None and time.monotonic() < deadline
-        time.sleep(1.0)  # the workers are inside their first trials
-        os.killpg(proc.pid, signal.SIGINT)
-        time.sleep(0.3)
-        os.killpg(proc.pid, signal.SIGINT)
-        _, err = proc.communicate(timeout=30)  # a wait for the running trials would take 60 s
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
-    assert proc.returncode == 130, err
-    assert "aborted" in err and "resume" in err
-    assert check_rows_complete(db) == 0
-    deadline = time.monotonic() + 10  # its worker processes are gone too
-    while True:
-        try:
-            os.killpg(proc.pid, 0)
-        except ProcessLookupError:
-            break
-        assert time.monotonic() < deadline, "worker processes left behind"
-        time.sleep(0.1)
-
-
 @pytest.mark.parametrize(
     ("first", "second", "code", "words"),
     [
+        (signal.SIGINT, signal.SIGINT, 130, None),
         (signal.SIGTERM, signal.SIGTERM, 143, "SIGTERM, then SIGTERM"),
         (signal.SIGTERM, signal.SIGINT, 143, "SIGTERM, then Ctrl-C"),
         (signal.SIGINT, signal.SIGTERM, 130, "Ctrl-C, then SIGTERM"),
     ],
-    ids=["term-term", "term-int", "int-term"],
+    ids=["int-int", "term-term", "term-int", "int-term"],
 )
-def test_a_second_signal_of_either_kind_aborts_at_once(
+def test_a_second_signal_of_either_kind_aborts_at_once_keeping_what_is_stored(
     tmp_path, tiny, fake_env, first, second, code, words
 ):
+    """Two Ctrl-C print what they always printed; any mix with SIGTERM names the signals and
+    the command. Nothing after the abort's line: no traceback of the pool's thread."""
     db = tmp_path / "g.sqlite"
     proc = start_plan(fake_env, db, tiny, sleep_s=60.0)  # trials far longer than the wait below
     try:
@@ -539,7 +515,10 @@ def test_a_second_signal_of_either_kind_aborts_at_once(
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
     assert proc.returncode == code, err  # the first signal's code, as in softhand execute
-    assert f"aborted ({words}): 0 trials stored in {db}; run softhand plan cup" in err
+    if words is None:
+        assert f"aborted: 0 trials stored in {db}; run the same command again to resume" in err
+    else:
+        assert f"aborted ({words}): 0 trials stored in {db}; run softhand plan cup" in err
     assert err.rstrip().endswith(" to resume")
     assert check_rows_complete(db) == 0
     deadline = time.monotonic() + 10  # its worker processes are gone too (they ignore SIGTERM)
