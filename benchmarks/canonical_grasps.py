@@ -132,7 +132,7 @@ from sim_twin.hand_config import HandConfig, load_hand
 from sim_twin.outcome import Verdict
 from sim_twin.trial import TrialFrame, TrialObjectLike, TrialRunner
 from sim_twin.trial_settings import TrialSettings
-from sim_twin.world import GRAVITY_MPS2, close_world, contact_points, new_world
+from sim_twin.world import GRAVITY_MPS2, close_world, contact_points, force_on_a, new_world
 from softhand_hw.emulator.plant import MotorCommand, PositionLoop
 from softhand_hw.protocol import ControlMode
 
@@ -542,14 +542,11 @@ def release_record(
             hand_mu = p.getDynamicsInfo(twin.body, c.link_a, physicsClientId=client)[1]
             link_mu[c.link_a] = float(hand_mu * object_mu)
         push = -np.array(c.normal_on_b)  # the normal on the object points to the hand
-        # PyBullet turns the normal to the order asked for but not the friction directions,
-        # which keep its own pair's order: in the trial's world (the object made first) they
-        # are the friction on the object, as the pin's reaction confirms (the forces on the
-        # pinned object sum to zero: tests/sim_twin/test_pin_object.py).
-        friction_N = c.lateral_friction_1_N * np.array(
-            c.lateral_friction_dir_1
-        ) + c.lateral_friction_2_N * np.array(c.lateral_friction_dir_2)
-        hand_force_N += c.normal_force_N * push + friction_N
+        # the force on the object; the pin's reaction balances their sum
+        # (tests/sim_twin/test_pin_object.py)
+        on_object_N = -force_on_a(c)
+        friction_N = on_object_N - c.normal_force_N * push
+        hand_force_N += on_object_N
         points.append(
             {
                 "link": twin.link_names.get(c.link_a, str(c.link_a)),
@@ -574,10 +571,8 @@ def release_record(
         body = p.getBodyUniqueId(index, physicsClientId=client)
         if body in (obj, twin.body):
             continue
-        for c in contact_points(client, body, obj):  # the same conventions as the hand's
-            support_N += -c.normal_force_N * np.array(c.normal_on_b)
-            support_N += c.lateral_friction_1_N * np.array(c.lateral_friction_dir_1)
-            support_N += c.lateral_friction_2_N * np.array(c.lateral_friction_dir_2)
+        for c in contact_points(client, body, obj):
+            support_N -= force_on_a(c)
     drift_m = 0.0 if start_m is None else float(np.linalg.norm(com_m - start_m))
     return {
         "closure_index_pct": twin.closure_index(twin.joint_angles()),

@@ -93,7 +93,7 @@ from sim_twin.hand import SoftHandTwin
 from sim_twin.hand_config import HandConfig, load_hand
 from sim_twin.hand_model import PALM_LINK
 from sim_twin.trial import TrialRunner
-from sim_twin.world import GRAVITY_MPS2
+from sim_twin.world import GRAVITY_MPS2, contact_points, force_on_a
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/ is not a package
 import canonical_grasps as canonical  # its pyramids and weight balance
@@ -557,17 +557,12 @@ def _twin_row(client: int, hand: HandConfig, label: str, outcome, eta_Nm: float)
     com_m = np.array(p.getBasePositionAndOrientation(obj, physicsClientId=client)[0])
     mass_kg, object_mu = p.getDynamicsInfo(obj, -1, physicsClientId=client)[:2]
     weight_N = np.array([0.0, 0.0, -mass_kg * GRAVITY_MPS2])
-    # PyBullet reports the frictions for the first body of its own contact manifold, which
-    # here is the object (made before the hand): on the hand they act the other way.
-    sign = -1.0 if body > obj else 1.0
     contacts, forces = [], []
-    for c in p.getContactPoints(body, obj, physicsClientId=client):
-        link = twin.link_names[c[3]]
-        mu = p.getDynamicsInfo(body, c[3], physicsClientId=client)[1] * object_mu
-        contacts.append(Contact(link, np.array(c[5]), -np.array(c[7]), float(mu)))
-        forces.append(
-            c[9] * np.array(c[7]) + sign * (c[10] * np.array(c[11]) + c[12] * np.array(c[13]))
-        )
+    for c in contact_points(client, body, obj):
+        link = twin.link_names[c.link_a]
+        mu = p.getDynamicsInfo(body, c.link_a, physicsClientId=client)[1] * object_mu
+        contacts.append(Contact(link, np.array(c.position_on_a_m), -np.array(c.normal_on_b), mu))
+        forces.append(force_on_a(c))  # on the hand
     q = twin.joint_angles()
     tau = twin.half_to_hand.T @ (twin.R * eta_Nm - twin.K * q) - gravity_torques(twin)
     for contact, force in zip(contacts, forces, strict=True):
